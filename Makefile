@@ -1,0 +1,36 @@
+# Entry points: `make run` and `make test` create .venv on first use (python3 -m venv) and
+# install the package into it; a changed pyproject.toml reinstalls it.
+
+PYTHON ?= python3
+VENV := .venv
+VENV_PYTHON := $(VENV)/bin/python
+INSTALLED := $(VENV)/.installed
+INSTALLED_DEV := $(VENV)/.installed-dev
+
+.PHONY: run test bench lint clean
+
+run: $(INSTALLED)
+	$(VENV_PYTHON) -m fdem_core demo
+
+test: $(INSTALLED)
+	$(VENV_PYTHON) -m pytest -q
+
+bench: $(INSTALLED)
+	$(VENV_PYTHON) -m fdem_core bench
+
+lint: $(INSTALLED_DEV)
+	$(VENV_PYTHON) -m ruff check .
+
+# The stamp is touched only after a successful install, so a failed install is retried.
+$(INSTALLED): pyproject.toml
+	test -x $(VENV_PYTHON) || $(PYTHON) -m venv $(VENV)
+	$(VENV_PYTHON) -m pip install -e '.[test]'
+	touch $@
+
+$(INSTALLED_DEV): $(INSTALLED)
+	$(VENV_PYTHON) -m pip install -e '.[dev]'
+	touch $@
+
+# Generated outputs only; .venv stays (remove it by hand to rebuild the environment).
+clean:
+	rm -rf results/ logs/ .snakemake/

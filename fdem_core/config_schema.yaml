@@ -1,0 +1,598 @@
+# JSON Schema (draft 2020-12), written in YAML, for the configuration of every fdem_core command.
+#
+# One vocabulary for the workflow and every command (DESIGN.md §8). SI units, no unit suffixes.
+# Every key carries a `description` (meaning, unit, allowed range), a `type`, its limits and a
+# `default`. The numeric defaults are the project's own (DESIGN.md §9): the seed paper's parameter
+# tables did not survive, so each value was chosen empirically, as the paper itself did.
+# `additionalProperties: false` at every level, so a misspelt key is refused instead of ignored.
+# Cross-field rules that JSON Schema cannot express (e.g. T < c / tan(phi)) are checked in
+# fdem_core/config.py after validation; they are listed in the descriptions too.
+$schema: https://json-schema.org/draft/2020-12/schema
+title: fdem-lab run configuration
+description: >-
+  Configuration of a 2D combined finite-discrete element (FDEM) run: material, cohesive interface
+  elements, contact, assembly generation, biaxial and single-particle crushing protocols, solver
+  and analysis. Any subset of keys may be given; the rest take these defaults.
+type: object
+additionalProperties: false
+required: [material, cohesive, contact, assembly, biaxial, crushing, solver, analysis]
+properties:
+
+  material:
+    description: Bulk (intact grain) material, isotropic linear elastic, plane strain.
+    type: object
+    additionalProperties: false
+    required: [density, youngs_modulus, poisson_ratio]
+    properties:
+      density:
+        description: >-
+          Mass density of the grain material rho. Unit: kg/m^3. Range: > 0. Project default 2650
+          (granite/limestone), chosen empirically; see DESIGN §9.
+        type: number
+        exclusiveMinimum: 0
+        default: 2650.0
+      youngs_modulus:
+        description: >-
+          Young's modulus E of the grain material. Unit: Pa. Range: > 0. Project default 1e10
+          (10 GPa, softer than real rock at 30-70 GPa, a documented FDEM compromise for run time:
+          the stable time step scales with 1/sqrt(E)), chosen empirically; see DESIGN §9.
+        type: number
+        exclusiveMinimum: 0
+        default: 1.0e+10
+      poisson_ratio:
+        description: >-
+          Poisson's ratio nu of the grain material (plane strain). Unit: 1. Range: -1 < nu < 0.5.
+          Project default 0.2 (rock), chosen empirically; see DESIGN §9.
+        type: number
+        exclusiveMinimum: -1
+        exclusiveMaximum: 0.5
+        default: 0.2
+
+  cohesive:
+    description: >-
+      Zero-thickness 4-node cohesive interface elements (CIEs) inserted on every internal edge of
+      a breakable particle: penalty elasticity, Mohr-Coulomb initiation with a tension cut-off,
+      linear softening. Cross-field rule: tensile_strength < cohesion / tan(friction_angle).
+    type: object
+    additionalProperties: false
+    required: [tensile_strength, cohesion, friction_angle, fracture_energy_mode_1,
+               fracture_energy_mode_2, penalty_factor, mixed_mode, release_fraction]
+    properties:
+      tensile_strength:
+        description: >-
+          Tensile strength T of an intact CIE (normal traction at initiation in pure opening).
+          Unit: Pa. Range: > 0 and below cohesion / tan(friction_angle) (the tension cut-off must
+          lie inside the Mohr-Coulomb envelope). Project default 5e6 (crushing strength of cm-size
+          rock grains is a few MPa to tens of MPa), chosen empirically; see DESIGN §9.
+        type: number
+        exclusiveMinimum: 0
+        default: 5.0e+6
+      cohesion:
+        description: >-
+          Cohesion c of the Mohr-Coulomb initiation criterion |ts| >= c - tn tan(phi_c) (tension
+          positive). Unit: Pa. Range: > 0. Project default 1.5e7 (about 3 x tensile strength),
+          chosen empirically; see DESIGN §9.
+        type: number
+        exclusiveMinimum: 0
+        default: 1.5e+7
+      friction_angle:
+        description: >-
+          Internal friction angle phi_c of the Mohr-Coulomb initiation criterion. Unit: degree.
+          Range: 0 <= phi_c < 90. Project default 30 (intact rock), chosen empirically; see
+          DESIGN §9.
+        type: number
+        minimum: 0
+        exclusiveMaximum: 90
+        default: 30.0
+      fracture_energy_mode_1:
+        description: >-
+          Mode I (opening) fracture energy GI: energy dissipated per unit crack area when a CIE
+          fails in pure opening. Unit: J/m^2. Range: > 0. Project default 20, chosen
+          empirically; see DESIGN §9.
+        type: number
+        exclusiveMinimum: 0
+        default: 20.0
+      fracture_energy_mode_2:
+        description: >-
+          Mode II (sliding) fracture energy GII: energy dissipated per unit crack area when a CIE
+          fails in pure shear. Unit: J/m^2. Range: > 0. Project default 100 (GII several times
+          GI), chosen empirically; see DESIGN §9.
+        type: number
+        exclusiveMinimum: 0
+        default: 100.0
+      penalty_factor:
+        description: >-
+          Penalty factor beta of the CIE elastic stiffness: kn0 = beta E / h, ks0 = beta G / h
+          with h the local element size. Larger beta means less artificial compliance but a
+          smaller stable time step (dt ~ h / (c_d sqrt(1 + 1.27 beta))). Unit: 1. Range: > 0.
+          Project default 20 (artificial compliance about 5 % of an element), chosen
+          empirically; see DESIGN §9.
+        type: number
+        exclusiveMinimum: 0
+        default: 20.0
+      mixed_mode:
+        description: Mixed-mode fracture energy Gc(B) as a function of the mode ratio B.
+        type: object
+        additionalProperties: false
+        required: [law, exponent]
+        properties:
+          law:
+            description: >-
+              Mixed-mode law. `bk`: Benzeggagh-Kenane, Gc = GI + (GII - GI) B^eta. `power`: power
+              law, (GI_part / GI)^eta + (GII_part / GII)^eta = 1. Allowed: bk | power. Project
+              default bk.
+            type: string
+            enum: [bk, power]
+            default: bk
+          exponent:
+            description: >-
+              Exponent eta of the mixed-mode law (Benzeggagh-Kenane eta, or the power-law
+              exponent). Unit: 1. Range: > 0. Project default 2.0 (within the 1-2.5 range
+              usually fitted for Benzeggagh-Kenane), chosen empirically; see DESIGN §9.
+            type: number
+            exclusiveMinimum: 0
+            default: 2.0
+      release_fraction:
+        description: >-
+          The faces of a failed CIE (damage D = 1) stay matched, keeping the penalty stiffness
+          kn0 in compression and Coulomb friction, until their relative sliding or opening
+          exceeds this fraction of the CIE length; beyond that they become ordinary contact
+          surfaces. Unit: 1 (fraction of the CIE length). Range: 0 < value <= 1. Project
+          default 0.5, chosen empirically; see DESIGN §3.
+        type: number
+        exclusiveMinimum: 0
+        maximum: 1
+        default: 0.5
+
+  contact:
+    description: >-
+      Node-to-segment penalty contact between all surfaces (particle boundaries, rigid walls, the
+      membrane, faces of failed CIEs). Penalties per unit contact length, kn = alpha_n E / h and
+      kt = alpha_t E / h, so results do not depend on how finely a surface is meshed.
+    type: object
+    additionalProperties: false
+    required: [normal_penalty_factor, tangential_penalty_factor, friction, wall_friction,
+               damping_ratio]
+    properties:
+      normal_penalty_factor:
+        description: >-
+          Normal penalty factor alpha_n: normal contact stiffness per unit contact length
+          kn = alpha_n E / h (Pa/m), h the local element size. Unit: 1. Range: > 0. Project
+          default 2 (penetration stays far below an element size at the default stresses; a
+          stiffer penalty only costs time step), chosen empirically; see DESIGN §9.
+        type: number
+        exclusiveMinimum: 0
+        default: 2.0
+      tangential_penalty_factor:
+        description: >-
+          Tangential penalty factor alpha_t: tangential spring stiffness per unit contact length
+          kt = alpha_t E / h (Pa/m). Unit: 1. Range: > 0. Project default 1, chosen empirically;
+          see DESIGN §9.
+        type: number
+        exclusiveMinimum: 0
+        default: 1.0
+      friction:
+        description: >-
+          Coulomb friction coefficient mu between particles and fragments (also the friction of
+          the matched faces of failed CIEs). Unit: 1. Range: >= 0. Project default 0.5 (rock on
+          rock), chosen empirically; see DESIGN §9.
+        type: number
+        minimum: 0
+        default: 0.5
+      wall_friction:
+        description: >-
+          Coulomb friction coefficient between particles and the rigid walls or platens during
+          the tests. Unit: 1. Range: >= 0. Project default 0.0 (lubricated platens), chosen
+          empirically; see DESIGN §9.
+        type: number
+        minimum: 0
+        default: 0.0
+      damping_ratio:
+        description: >-
+          Viscous dashpot on the contact normal, as a fraction of the critical damping of the
+          contact spring. Acts on the normal approach rate only. Unit: 1. Range: 0 <= value <= 1.
+          Project default 0.2, chosen empirically; see DESIGN §3.
+        type: number
+        minimum: 0
+        maximum: 1
+        default: 0.2
+
+  assembly:
+    description: >-
+      Generation of the loose assembly (Voronoi tessellation of a rectangular box, cells shrunk
+      about their centroids), its quad meshing, compaction by four servo-controlled rigid walls
+      and unloading to a seating pressure. Cross-field rules: seating_pressure <= 0.01 x the
+      lowest biaxial confining pressure, and seating_pressure < compaction_pressure.
+    type: object
+    additionalProperties: false
+    required: [width, height, n_particles, gradation, elements_per_diameter, seed, replicates,
+               target_void_ratio, compaction_pressure, compaction_friction, seating_pressure]
+    properties:
+      width:
+        description: >-
+          Width of the rectangular generation box (before compaction). Unit: m. Range: > 0.
+          Project default 0.1, chosen empirically; see DESIGN §9.
+        type: number
+        exclusiveMinimum: 0
+        default: 0.1
+      height:
+        description: >-
+          Height of the rectangular generation box (before compaction). Unit: m. Range: > 0.
+          Project default 0.1, chosen empirically; see DESIGN §9.
+        type: number
+        exclusiveMinimum: 0
+        default: 0.1
+      n_particles:
+        description: >-
+          Number of particles (Voronoi cells) generated in the box, used when `gradation` is
+          null; with a gradation the particle count follows from the box area and the
+          gradation, and this key is ignored. Unit: 1. Range: integer >= 1. Project default 40
+          (particles of about 10-20 mm in the default 0.1 m box), chosen empirically; see
+          DESIGN §9.
+        type: integer
+        minimum: 1
+        default: 40
+      gradation:
+        description: >-
+          Optional particle size distribution (equivalent diameters) for the generated seed
+          points. null means no gradation: `n_particles` cells of similar size. Cross-field
+          rules: d_min < d_max; for `table`, `sizes` and `passing` are required, of equal length
+          (>= 2), sizes strictly increasing within [d_min, d_max], passing non-decreasing and
+          ending at 1.
+        type: [object, "null"]
+        default: null
+        additionalProperties: false
+        required: [d_min, d_max, curve, exponent, sizes, passing]
+        properties:
+          d_min:
+            description: >-
+              Smallest equivalent particle diameter. Unit: m. Range: > 0, < d_max. Project
+              default 0.01, chosen empirically; see DESIGN §9.
+            type: number
+            exclusiveMinimum: 0
+            default: 0.01
+          d_max:
+            description: >-
+              Largest equivalent particle diameter. Unit: m. Range: > d_min. Project default
+              0.02, chosen empirically; see DESIGN §9.
+            type: number
+            exclusiveMinimum: 0
+            default: 0.02
+          curve:
+            description: >-
+              Shape of the cumulative mass fraction passing P(d) between d_min and d_max.
+              `uniform`: P linear in d. `fuller`: Fuller curve truncated at d_min,
+              P = (d^n - d_min^n) / (d_max^n - d_min^n) with n = `exponent`. `table`: piecewise
+              linear through the points (`sizes`, `passing`). Allowed: uniform | fuller | table.
+              Project default uniform.
+            type: string
+            enum: [uniform, fuller, table]
+            default: uniform
+          exponent:
+            description: >-
+              Fuller exponent n (used by `curve: fuller` only). Unit: 1. Range: > 0. Project
+              default 0.5 (Fuller-Thompson maximum density curve).
+            type: number
+            exclusiveMinimum: 0
+            default: 0.5
+          sizes:
+            description: >-
+              Sieve sizes of the tabulated curve (used by `curve: table` only), strictly
+              increasing, within [d_min, d_max]. Unit: m. Range: each > 0; null when unused.
+            type: [array, "null"]
+            items:
+              type: number
+              exclusiveMinimum: 0
+            default: null
+          passing:
+            description: >-
+              Cumulative mass fraction passing each of `sizes` (used by `curve: table` only),
+              non-decreasing, last value 1. Unit: 1. Range: each in [0, 1]; null when unused.
+            type: [array, "null"]
+            items:
+              type: number
+              minimum: 0
+              maximum: 1
+            default: null
+      elements_per_diameter:
+        description: >-
+          Mesh density of the assembly particles: particle equivalent diameter over the target
+          quad edge length. Unit: 1. Range: integer >= 2. Project default 6 (coarse, for speed;
+          realistic breakage patterns want >= 8, the paper-scale configuration 10-12), chosen
+          empirically; see DESIGN §9.
+        type: integer
+        minimum: 2
+        default: 6
+      seed:
+        description: >-
+          Seed of the random generator for the assembly geometry; replicate r uses seed + r.
+          Unit: 1. Range: integer >= 0. Project default 1.
+        type: integer
+        minimum: 0
+        default: 1
+      replicates:
+        description: >-
+          Number of independent assemblies (different seeds) per confining pressure and
+          assembly kind. Unit: 1. Range: integer >= 1. Project default 1.
+        type: integer
+        minimum: 1
+        default: 1
+      target_void_ratio:
+        description: >-
+          Compaction stops when the void ratio e = (A - A_solid) / A_solid reaches this value
+          (or the compaction pressure is reached, whichever comes first). Unit: 1. Range: > 0.
+          Project default 0.2, chosen empirically; see DESIGN §9.
+        type: number
+        exclusiveMinimum: 0
+        default: 0.2
+      compaction_pressure:
+        description: >-
+          Largest wall pressure applied by the servo-controlled walls during compaction. Unit: Pa.
+          Range: > 0 and > seating_pressure. Project default 2e5, chosen empirically; see
+          DESIGN §9.
+        type: number
+        exclusiveMinimum: 0
+        default: 2.0e+5
+      compaction_friction:
+        description: >-
+          Particle-particle friction coefficient used during compaction only (low, to reach a
+          dense packing). Unit: 1. Range: >= 0. Project default 0.1, chosen empirically; see
+          DESIGN §9.
+        type: number
+        minimum: 0
+        default: 0.1
+      seating_pressure:
+        description: >-
+          Pressure to which the compacted assembly is unloaded before its geometry becomes the
+          stress-free reference configuration (so no large contact overlaps are carried into
+          it). Unit: Pa. Range: > 0 and <= 0.01 x the lowest biaxial confining pressure.
+          Project default 5e3, chosen empirically; see DESIGN §4 and §9.
+        type: number
+        exclusiveMinimum: 0
+        default: 5.0e+3
+
+  biaxial:
+    description: >-
+      Biaxial (plane strain) test of the breakable and the unbreakable assembly: isotropic
+      consolidation to each confining pressure, then strain-controlled axial compression between
+      rigid platens while the confining pressure is held on the lateral boundary.
+    type: object
+    additionalProperties: false
+    required: [confining_pressures, final_axial_strain, inertial_number, lateral,
+               snapshot_axial_strains]
+    properties:
+      confining_pressures:
+        description: >-
+          Grid of confining pressures sigma_3, one biaxial test per value and assembly kind.
+          Unit: Pa. Range: at least one value, each > 0, no duplicates. Project default
+          [5e5, 1e6, 2e6] (default run: from little to heavy breakage; 0.25-4 MPa for the paper
+          configuration), chosen empirically; see DESIGN §9.
+        type: array
+        minItems: 1
+        uniqueItems: true
+        items:
+          type: number
+          exclusiveMinimum: 0
+        default: [5.0e+5, 1.0e+6, 2.0e+6]
+      final_axial_strain:
+        description: >-
+          Axial strain (H0 - H) / H0 at which shearing stops. Unit: 1. Range: 0 < value < 1.
+          Project default 0.15 (past peak, into the residual state), chosen empirically; see
+          DESIGN §9.
+        type: number
+        exclusiveMinimum: 0
+        exclusiveMaximum: 1
+        default: 0.15
+      inertial_number:
+        description: >-
+          Inertial number I = (axial strain rate) d50 sqrt(rho / sigma_3), which sets the platen
+          speed; quasi-static for I << 1. Unit: 1. Range: 0 < I <= 0.1. Project default 5e-3
+          (default run, a speed compromise; 1e-3 for the paper configuration), chosen
+          empirically; see DESIGN §9.
+        type: number
+        exclusiveMinimum: 0
+        maximum: 0.1
+        default: 5.0e-3
+      lateral:
+        description: >-
+          Lateral confinement. `rigid`: servo-controlled rigid walls, sigma_3 = wall force / H.
+          `flexible`: a membrane (chain of nodes loaded by sigma_3 normal to each segment, in
+          contact with the particles). Allowed: rigid | flexible. Project default rigid.
+        type: string
+        enum: [rigid, flexible]
+        default: rigid
+      snapshot_axial_strains:
+        description: >-
+          Axial strains at which full snapshots (node positions, element stresses, CIE damage,
+          fragments, contact network) are stored. Unit: 1. Range: strictly increasing, each in
+          [0, final_axial_strain]. Project default [0, 0.02, 0.05, 0.1, 0.15].
+        type: array
+        uniqueItems: true
+        items:
+          type: number
+          minimum: 0
+          exclusiveMaximum: 1
+        default: [0.0, 0.02, 0.05, 0.1, 0.15]
+
+  crushing:
+    description: >-
+      Single-particle crushing test: one particle between two rigid platens, the top platen
+      moving at constant speed. Used to calibrate the cohesive parameters. Cross-field rule:
+      final_displacement < diameter.
+    type: object
+    additionalProperties: false
+    required: [shape, diameter, n_sides, elements_per_diameter, final_displacement,
+               inertial_number]
+    properties:
+      shape:
+        description: >-
+          Particle shape. `disc`: a circular disc; `polygon`: a regular polygon with `n_sides`
+          sides inscribed in a circle of `diameter`; `assembly_particle`: a particle taken from a
+          generated assembly (see `assembly`). Allowed: disc | polygon | assembly_particle.
+          Project default disc.
+        type: string
+        enum: [disc, polygon, assembly_particle]
+        default: disc
+      diameter:
+        description: >-
+          Particle (equivalent) diameter d. Unit: m. Range: > 0. Project default 0.015 (middle of
+          the 10-20 mm default size range), chosen empirically; see DESIGN §9.
+        type: number
+        exclusiveMinimum: 0
+        default: 0.015
+      n_sides:
+        description: >-
+          Number of sides of the regular polygon (used by `shape: polygon` only). Unit: 1.
+          Range: integer >= 3. Project default 8.
+        type: integer
+        minimum: 3
+        default: 8
+      elements_per_diameter:
+        description: >-
+          Mesh density of the particle: diameter over the target quad edge length. Unit: 1.
+          Range: integer >= 2. Project default 8 (the least that gives realistic breakage
+          patterns), chosen empirically; see DESIGN §9.
+        type: integer
+        minimum: 2
+        default: 8
+      final_displacement:
+        description: >-
+          Platen displacement (closing of the platen gap) at which the test stops. Unit: m.
+          Range: > 0 and < diameter. Project default 0.0015 (10 % of the default diameter),
+          chosen empirically.
+        type: number
+        exclusiveMinimum: 0
+        default: 0.0015
+      inertial_number:
+        description: >-
+          Inertial number I = (strain rate) d sqrt(rho / T), strain rate = platen speed / d,
+          with the tensile strength T as stress scale; it sets the platen speed. Unit: 1. Range: 0 < I <= 0.1. Project
+          default 5e-3, chosen empirically; see DESIGN §3.
+        type: number
+        exclusiveMinimum: 0
+        maximum: 0.1
+        default: 5.0e-3
+
+  solver:
+    description: Explicit central-difference time integration with lumped masses.
+    type: object
+    additionalProperties: false
+    required: [safety_factor, hourglass_coefficient, damping, record_every, checkpoint_every,
+               threads]
+    properties:
+      safety_factor:
+        description: >-
+          Time step as a fraction of the smallest stable step (bulk element, cohesive penalty and
+          contact penalty limits). Unit: 1. Range: 0 < value <= 1. Project default 0.8, chosen
+          empirically.
+        type: number
+        exclusiveMinimum: 0
+        maximum: 1
+        default: 0.8
+      hourglass_coefficient:
+        description: >-
+          Hourglass stabilisation coefficient of the one-point-integrated quad, as a fraction of
+          the stiffness that the hourglass modes would have in a fully integrated element.
+          Unit: 1. Range: 0 <= value <= 1. Project default 0.667 (2/3), chosen empirically.
+        type: number
+        minimum: 0
+        maximum: 1
+        default: 0.667
+      damping:
+        description: >-
+          Numerical damping. Every damping term's dissipation goes into the energy ledger, and
+          the kind used is stated in the outputs.
+        type: object
+        additionalProperties: false
+        required: [kind, coefficient]
+        properties:
+          kind:
+            description: >-
+              `stiffness`: stiffness-proportional damping in bulk elements and CIEs, acting on
+              deformation rates only, so rigid motion of grains is not resisted. `local`:
+              Cundall-type local non-viscous damping of nodal forces. `none`: no numerical
+              damping (the contact dashpot, contact.damping_ratio, still acts). Allowed:
+              stiffness | local | none. Project default stiffness.
+            type: string
+            enum: [stiffness, local, none]
+            default: stiffness
+          coefficient:
+            description: >-
+              For `stiffness`: fraction of critical damping at the highest element frequency.
+              For `local`: Cundall's alpha. Ignored for `none`. Unit: 1. Range: 0 <= value <= 1
+              for `stiffness`, 0 <= alpha < 1 for `local`. Project default 0.05, chosen
+              empirically.
+            type: number
+            minimum: 0
+            maximum: 1
+            default: 0.05
+      record_every:
+        description: >-
+          Interval between time-series records. Unit: time steps. Range: integer >= 1. Project
+          default 200.
+        type: integer
+        minimum: 1
+        default: 200
+      checkpoint_every:
+        description: >-
+          Interval between restart checkpoints; 0 disables checkpoints. Unit: time steps.
+          Range: integer >= 0. Project default 20000.
+        type: integer
+        minimum: 0
+        default: 20000
+      threads:
+        description: >-
+          Number of Numba threads for the time-step driver; null keeps Numba's default
+          (NUMBA_NUM_THREADS, else all cores). Results are bit-identical whatever the count.
+          Unit: 1. Range: integer >= 1, or null. Project default null.
+        type: [integer, "null"]
+        minimum: 1
+        default: null
+
+  analysis:
+    description: Post-processing of the run files (metrics, force chains, breakage).
+    type: object
+    additionalProperties: false
+    required: [force_chain_angle, sieves, residual_window, dilatancy_window]
+    properties:
+      force_chain_angle:
+        description: >-
+          Force chains (Peters et al. 2005): largest angle between a particle's major principal
+          stress direction and the branch vector to a neighbour in the chain. Unit: degree.
+          Range: 0 < value <= 90. Project default 45.
+        type: number
+        exclusiveMinimum: 0
+        maximum: 90
+        default: 45.0
+      sieves:
+        description: >-
+          Sieve sizes for the particle size distribution and the breakage indices (Hardin's Br,
+          Marsal's Bg), strictly increasing. Unit: m. Range: at least 2 values, each > 0.
+          Project default a series from 1 mm to 25 mm, finer in the 10-20 mm range of the
+          default particles.
+        type: array
+        minItems: 2
+        uniqueItems: true
+        items:
+          type: number
+          exclusiveMinimum: 0
+        default: [0.001, 0.002, 0.004, 0.005, 0.0063, 0.008, 0.01, 0.0112, 0.0125, 0.014,
+                  0.016, 0.018, 0.02, 0.0224, 0.025]
+      residual_window:
+        description: >-
+          Window of axial strain at the end of the test over which the residual friction angle
+          is averaged. Unit: 1 (axial strain). Range: 0 < value <= biaxial.final_axial_strain.
+          Project default 0.02.
+        type: number
+        exclusiveMinimum: 0
+        exclusiveMaximum: 1
+        default: 0.02
+      dilatancy_window:
+        description: >-
+          Window of axial strain over which the dilatancy angle is evaluated as a slope,
+          sin(psi) = -d(eps_v) / (2 d(eps_a) - d(eps_v)). Unit: 1 (axial strain). Range:
+          0 < value <= biaxial.final_axial_strain. Project default 0.01 (DESIGN §2).
+        type: number
+        exclusiveMinimum: 0
+        exclusiveMaximum: 1
+        default: 0.01
