@@ -1,0 +1,414 @@
+"""Penalty contact: Verlet-list broad phase on a cell grid, node-to-segment and node-to-wall pairs.
+
+Surfaces are element edges flagged *active*: the outer boundary of every body from the start,
+and both faces of a CIE once it has failed (so that fragments touch every surface but their own
+matched partner face, which the failed CIE itself still holds in compression and friction until
+it is released). Every contact node is
+tested against every nearby active segment (two-pass node-to-segment: each surface is slave and
+master in turn, each pass at half the penalty so that two flat faces in contact see the full
+stiffness per unit length), and against every rigid wall (one pass, full penalty).
+
+Normal: linear penalty per unit contact length, kn = alpha_n E / h (Pa/m), times the slave node's
+tributary length, plus a dashpot at a fraction of critical; no tension. Tangential: an elastic
+spring kt = alpha_t E / h with a Coulomb limit mu fn, its force carried from step to step.
+Energies: stored 0.5 kn l g^2 + 0.5 ft^2/(kt l); friction dissipation is the energy removed
+when ft is capped, or lost when a contact ends.
+
+Kernels only; the solver owns the arrays (see :mod:`fdem_core.solver`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+__all__ = ["segment_tributary_lengths", "build_candidate_pairs"]
+
+
+@njit(cache=True)
+def _point_segment_distance(px, py, ax, ay, bx, by):
+    ex = bx - ax
+    ey = by - ay
+    length2 = ex * ex + ey * ey
+    s = 0.0
+    if length2 > 0.0:
+        s = ((px - ax) * ex + (py - ay) * ey) / length2
+        s = min(1.0, max(0.0, s))
+    dx = px - (ax + s * ex)
+    dy = py - (ay + s * ey)
+    return np.sqrt(dx * dx + dy * dy)
+
+
+@njit(cache=True)
+def _build_candidates(position, contact_nodes, seg_nodes, seg_element, active_segments,
+                      element_nodes, node_origin, node_element, edge_cie, cie_elements,
+                      cie_released, margin, pair_node, pair_seg):
+    """Find (contact node, active segment) pairs closer than ``margin``; linear time.
+
+    Excluded pairs: a node of the segment's own element, and a node that is a twin of one of
+    the segment's end nodes (glued to it by CIEs, e.g. at a body's boundary next to an internal
+    edge) -- unless the segment is a face of a *released* CIE next to the node's element, whose
+    faces interact by contact only.
+
+    Nodes are binned into a uniform cell grid whose cell is at least the longest active
+    segment; each segment visits the cells its margin-expanded bounding box covers.
+    Returns the number of pairs found; pairs beyond the capacity of ``pair_node`` are counted but
+    not stored (the caller grows the arrays and calls again). Stored pairs are sorted by
+    (contact node index, segment) so that the result does not depend on the visit order.
+    """
+    n_contact = contact_nodes.shape[0]
+    n_active = active_segments.shape[0]
+    capacity = pair_node.shape[0]
+    if n_contact == 0 or n_active == 0:
+        return 0
+    xmin = np.inf
+    ymin = np.inf
+    xmax = -np.inf
+    ymax = -np.inf
+    for i in range(n_contact):
+        x = position[contact_nodes[i], 0]
+        y = position[contact_nodes[i], 1]
+        xmin = min(xmin, x)
+        xmax = max(xmax, x)
+        ymin = min(ymin, y)
+        ymax = max(ymax, y)
+    longest = 0.0
+    for j in range(n_active):
+        s = active_segments[j]
+        a = seg_nodes[s, 0]
+        b = seg_nodes[s, 1]
+        dx = position[b, 0] - position[a, 0]
+        dy = position[b, 1] - position[a, 1]
+        longest = max(longest, np.sqrt(dx * dx + dy * dy))
+    cell = max(longest, 2.0 * margin)
+    # Keep the grid at most a few cells per node even if something flew far away.
+    span = max(xmax - xmin, ymax - ymin)
+    cell = max(cell, span / (2.0 * np.sqrt(n_contact) + 1.0))
+    nx = int((xmax - xmin) / cell) + 1
+    ny = int((ymax - ymin) / cell) + 1
+    n_cells = nx * ny
+    cell_count = np.zeros(n_cells + 1, dtype=np.int64)
+    node_cell = np.empty(n_contact, dtype=np.int64)
+    for i in range(n_contact):
+        cx = int((position[contact_nodes[i], 0] - xmin) / cell)
+        cy = int((position[contact_nodes[i], 1] - ymin) / cell)
+        node_cell[i] = cy * nx + cx
+        cell_count[node_cell[i] + 1] += 1
+    for k in range(n_cells):
+        cell_count[k + 1] += cell_count[k]
+    cell_fill = cell_count[:-1].copy()
+    cell_items = np.empty(n_contact, dtype=np.int64)
+    for i in range(n_contact):
+        cell_items[cell_fill[node_cell[i]]] = i
+        cell_fill[node_cell[i]] += 1
+
+    count = 0
+    for j in range(n_active):
+        s = active_segments[j]
+        a = seg_nodes[s, 0]
+        b = seg_nodes[s, 1]
+        ax = position[a, 0]
+        ay = position[a, 1]
+        bx = position[b, 0]
+        by = position[b, 1]
+        cx0 = max(0, int((min(ax, bx) - margin - xmin) / cell))
+        cx1 = min(nx - 1, int((max(ax, bx) + margin - xmin) / cell))
+        cy0 = max(0, int((min(ay, by) - margin - ymin) / cell))
+        cy1 = min(ny - 1, int((max(ay, by) + margin - ymin) / cell))
+        e = seg_element[s]
+        origin_a = node_origin[a]
+        origin_b = node_origin[b]
+        for cy in range(cy0, cy1 + 1):
+            for cx in range(cx0, cx1 + 1):
+                k = cy * nx + cx
+                for q in range(cell_count[k], cell_count[k + 1]):
+                    i = cell_items[q]
+                    node = contact_nodes[i]
+                    origin = node_origin[node]
+                    if origin == origin_a or origin == origin_b:
+                        c = edge_cie[s]
+                        if c < 0 or cie_released[c] == 0:
+                            continue
+                        if (cie_elements[c, 0] != node_element[node]
+                                and cie_elements[c, 1] != node_element[node]):
+                            continue
+                    own = False
+                    for corner in range(4):
+                        if element_nodes[e, corner] == node:
+                            own = True
+                    if own:
+                        continue
+                    px = position[node, 0]
+                    py = position[node, 1]
+                    if _point_segment_distance(px, py, ax, ay, bx, by) > margin:
+                        continue
+                    if count < capacity:
+                        pair_node[count] = i
+                        pair_seg[count] = s
+                    count += 1
+    if count <= capacity:
+        key = pair_node[:count] * seg_nodes.shape[0] + pair_seg[:count]
+        order = np.argsort(key)
+        sorted_node = pair_node[:count][order]
+        sorted_seg = pair_seg[:count][order]
+        pair_node[:count] = sorted_node
+        pair_seg[:count] = sorted_seg
+    return count
+
+
+def build_candidate_pairs(position, contact_nodes, seg_nodes, seg_element, active_segments,
+                          element_nodes, node_origin, margin, capacity=1024, node_element=None,
+                          edge_cie=None, cie_elements=None, cie_released=None):
+    """Candidate (contact node index, segment) pairs within ``margin`` (m), growing as needed.
+
+    ``node_element`` (element of each node), ``edge_cie`` (CIE whose face each segment is, or
+    -1), ``cie_elements`` and ``cie_released`` describe the CIEs; without them no CIE is
+    released. See :func:`_build_candidates` for the exclusions.
+
+    Returns
+    -------
+    pair_node, pair_seg : ndarray of int64, shape (n_pairs,)
+        Index into ``contact_nodes`` and segment id of each pair, sorted.
+    """
+    if margin <= 0:
+        raise ValueError(f"margin must be positive, got {margin}")
+    if node_element is None:
+        node_element = np.zeros(len(position), dtype=np.int64)
+        edge_cie = np.full(len(seg_nodes), -1, dtype=np.int64)
+        cie_elements = np.zeros((0, 2), dtype=np.int64)
+        cie_released = np.zeros(0, dtype=np.int8)
+    while True:
+        pair_node = np.empty(capacity, np.int64)
+        pair_seg = np.empty(capacity, np.int64)
+        count = _build_candidates(position, contact_nodes, seg_nodes, seg_element,
+                                  active_segments, element_nodes, node_origin, node_element,
+                                  edge_cie, cie_elements, cie_released, margin, pair_node,
+                                  pair_seg)
+        if count <= capacity:
+            return pair_node[:count].copy(), pair_seg[:count].copy()
+        capacity = 2 * count
+
+
+def segment_tributary_lengths(reference_position, seg_nodes, seg_active, n_nodes):
+    """Tributary contact length of every node: half the reference length of each active segment.
+
+    Returns
+    -------
+    ndarray, shape (n_nodes,)
+        Length (m); zero for nodes on no active segment.
+    """
+    active = np.flatnonzero(seg_active)
+    a = seg_nodes[active, 0]
+    b = seg_nodes[active, 1]
+    half = 0.5 * np.linalg.norm(reference_position[b] - reference_position[a], axis=1)
+    tributary = np.zeros(n_nodes)
+    np.add.at(tributary, a, half)
+    np.add.at(tributary, b, half)
+    return tributary
+
+
+@njit(cache=True)
+def _friction_dissipation(ft_old, ft_new, slide, kt):
+    """Energy (J/m) dissipated by the tangential spring over one step of relative slide.
+
+    Work of the tangential force on the slide (trapezoidal, the force opposes the slide) less the
+    change of the energy stored in the spring; zero to round-off while the spring is elastic,
+    ``mu fn |slide|`` while sliding at the Coulomb limit.
+    """
+    work = -0.5 * (ft_old + ft_new) * slide
+    return work - 0.5 * (ft_new * ft_new - ft_old * ft_old) / kt
+
+
+@njit(cache=True)
+def _inside_element(x, y, element, element_nodes, position):
+    """Whether point (x, y) lies inside (or on) the counter-clockwise quad ``element``."""
+    for k in range(4):
+        a = element_nodes[element, k]
+        b = element_nodes[element, (k + 1) % 4]
+        ex = position[b, 0] - position[a, 0]
+        ey = position[b, 1] - position[a, 1]
+        if (x - position[a, 0]) * ey - (y - position[a, 1]) * ex > 0.0:
+            return False
+    return True
+
+
+@njit(cache=True)
+def _segment_contact(i, dt, position, velocity, mass, contact_nodes, node_tributary, node_size,
+                     node_body, pair_start, pair_seg, seg_nodes, seg_element, element_nodes,
+                     seg_body,
+                     seg_size, normal_penalty, tangential_penalty, friction, damping_ratio,
+                     pair_ft_old, pair_ft_new, pair_force, pair_xi, pair_gap, pair_state,
+                     pair_energy, pair_dissipation):
+    """Node-to-segment contact forces of contact node ``i`` against its candidate segments.
+
+    Per candidate pair ``p`` writes: ``pair_state[p]`` (1 active, 0 not), ``pair_force[p]``
+    (force on the slave node, N/m; the master nodes get ``-(1-xi)`` and ``-xi`` of it),
+    ``pair_xi``, ``pair_gap``, the new tangential force ``pair_ft_new`` (N/m, along the master
+    tangent), ``pair_energy`` (stored, J/m) and ``pair_dissipation`` (friction and dashpot energy
+    dissipated this step, J/m, split as [friction, damping] in columns 0 and 1).
+    Only one segment per (slave node, master body) is active: the one penetrated least deeply;
+    for contacts inside one body (fragments) the selection is per master element.
+    """
+    node = contact_nodes[i]
+    xs = position[node, 0]
+    ys = position[node, 1]
+    start = pair_start[i]
+    stop = pair_start[i + 1]
+    # Pass 1: geometry of every candidate.
+    for p in range(start, stop):
+        s = pair_seg[p]
+        a = seg_nodes[s, 0]
+        b = seg_nodes[s, 1]
+        ex = position[b, 0] - position[a, 0]
+        ey = position[b, 1] - position[a, 1]
+        length = np.sqrt(ex * ex + ey * ey)
+        tx = ex / length
+        ty = ey / length
+        rx = xs - position[a, 0]
+        ry = ys - position[a, 1]
+        pair_xi[p] = (rx * tx + ry * ty) / length
+        pair_gap[p] = rx * ty - ry * tx  # normal (ty, -tx): outward of the master element
+        penetrating = (pair_gap[p] < 0.0 and pair_gap[p] > -0.5 * seg_size[s]
+                       and pair_xi[p] >= 0.0 and pair_xi[p] <= 1.0)
+        if penetrating:
+            # Behind the segment's line is not enough: near a corner a node outside the master
+            # element can lie behind the extension of an edge. It must be inside the element.
+            penetrating = _inside_element(xs, ys, seg_element[s], element_nodes, position)
+        pair_state[p] = 1 if penetrating else 0
+    # Pass 2: one active pair per group; tangential history moves with the group.
+    for p in range(start, stop):
+        pair_ft_new[p] = 0.0
+        pair_force[p, 0] = 0.0
+        pair_force[p, 1] = 0.0
+        pair_energy[p] = 0.0
+        pair_dissipation[p, 0] = 0.0
+        pair_dissipation[p, 1] = 0.0
+    for p in range(start, stop):
+        s = pair_seg[p]
+        group = seg_body[s] if seg_body[s] != node_body[node] else -1 - seg_element[s]
+        # Is p the representative of its group (first in order)?
+        first = True
+        for q in range(start, p):
+            sq = pair_seg[q]
+            gq = seg_body[sq] if seg_body[sq] != node_body[node] else -1 - seg_element[sq]
+            if gq == group:
+                first = False
+                break
+        if not first:
+            continue
+        ft_history = 0.0
+        chosen = -1
+        for q in range(p, stop):
+            sq = pair_seg[q]
+            gq = seg_body[sq] if seg_body[sq] != node_body[node] else -1 - seg_element[sq]
+            if gq != group:
+                continue
+            ft_history += pair_ft_old[q]
+            if pair_state[q] == 1:
+                if chosen < 0 or pair_gap[q] > pair_gap[chosen]:
+                    chosen = q
+        for q in range(p, stop):
+            sq = pair_seg[q]
+            gq = seg_body[sq] if seg_body[sq] != node_body[node] else -1 - seg_element[sq]
+            if gq == group and q != chosen:
+                pair_state[q] = 0
+        # The slave's element size sets the penalty, so a pair keeps its stiffness when the
+        # active segment changes. Two-pass: each pass carries half the penalty per unit length.
+        length = node_tributary[node]
+        kn = 0.5 * normal_penalty / node_size[node] * length
+        kt = 0.5 * tangential_penalty / node_size[node] * length
+        if chosen < 0:
+            # Contact lost: the stored tangential energy is gone with it.
+            if ft_history != 0.0:
+                pair_dissipation[p, 0] += 0.5 * ft_history * ft_history / kt
+            continue
+        s = pair_seg[chosen]
+        a = seg_nodes[s, 0]
+        b = seg_nodes[s, 1]
+        xi = pair_xi[chosen]
+        ex = position[b, 0] - position[a, 0]
+        ey = position[b, 1] - position[a, 1]
+        seg_len = np.sqrt(ex * ex + ey * ey)
+        tx = ex / seg_len
+        ty = ey / seg_len
+        nx = ty
+        ny = -tx
+        vrx = velocity[node, 0] - ((1.0 - xi) * velocity[a, 0] + xi * velocity[b, 0])
+        vry = velocity[node, 1] - ((1.0 - xi) * velocity[a, 1] + xi * velocity[b, 1])
+        gap_rate = vrx * nx + vry * ny
+        slide_rate = vrx * tx + vry * ty
+        master_mass = (1.0 - xi) * mass[a] + xi * mass[b]
+        effective_mass = mass[node] * master_mass / (mass[node] + master_mass)
+        gap = pair_gap[chosen]
+        fn_elastic = -kn * gap
+        fn_damping = -2.0 * damping_ratio * np.sqrt(kn * effective_mass) * gap_rate
+        if fn_elastic + fn_damping < 0.0:
+            fn_damping = -fn_elastic  # no tension
+        fn = fn_elastic + fn_damping
+        ft_trial = ft_history - kt * slide_rate * dt
+        limit = friction * fn
+        ft = ft_trial
+        if abs(ft_trial) > limit:
+            ft = limit if ft_trial > 0.0 else -limit
+        pair_dissipation[chosen, 0] += _friction_dissipation(ft_history, ft, slide_rate * dt, kt)
+        pair_dissipation[chosen, 1] += -fn_damping * gap_rate * dt
+        pair_ft_new[chosen] = ft
+        pair_force[chosen, 0] = fn * nx + ft * tx
+        pair_force[chosen, 1] = fn * ny + ft * ty
+        pair_energy[chosen] = 0.5 * kn * gap * gap + 0.5 * ft * ft / kt
+
+
+@njit(cache=True)
+def _wall_contact(i, dt, position, velocity, mass, contact_nodes, node_tributary, node_size,
+                  wall_point, wall_normal, wall_velocity, wall_friction, normal_penalty,
+                  tangential_penalty, damping_ratio, wall_ft_old, wall_ft_new, wall_node_force,
+                  wall_node_energy, wall_node_dissipation):
+    """Contact of contact node ``i`` with every rigid wall (a half-plane).
+
+    A wall is the line through ``wall_point[w]`` with unit normal ``wall_normal[w]`` pointing
+    into the sample; a node with negative gap ``(x - p) . n`` penetrates it. Writes, per wall,
+    the force on the node (N/m), the stored energy (J/m) and the dissipation [friction, damping]
+    (J/m) of this step; ``wall_ft_new`` is the tangential force along ``t = (-n_y, n_x)``.
+    """
+    node = contact_nodes[i]
+    length = node_tributary[node]
+    h = node_size[node]
+    kn = normal_penalty / h * length
+    kt = tangential_penalty / h * length
+    for w in range(wall_point.shape[0]):
+        nx = wall_normal[w, 0]
+        ny = wall_normal[w, 1]
+        tx = -ny
+        ty = nx
+        gap = (position[node, 0] - wall_point[w, 0]) * nx + (position[node, 1] - wall_point[w, 1]) * ny
+        wall_node_force[i, w, 0] = 0.0
+        wall_node_force[i, w, 1] = 0.0
+        wall_node_energy[i, w] = 0.0
+        wall_node_dissipation[i, w, 0] = 0.0
+        wall_node_dissipation[i, w, 1] = 0.0
+        wall_ft_new[i, w] = 0.0
+        ft_history = wall_ft_old[i, w]
+        if gap >= 0.0:
+            if ft_history != 0.0:
+                wall_node_dissipation[i, w, 0] = 0.5 * ft_history * ft_history / kt
+            continue
+        vrx = velocity[node, 0] - wall_velocity[w, 0]
+        vry = velocity[node, 1] - wall_velocity[w, 1]
+        gap_rate = vrx * nx + vry * ny
+        slide_rate = vrx * tx + vry * ty
+        fn_elastic = -kn * gap
+        fn_damping = -2.0 * damping_ratio * np.sqrt(kn * mass[node]) * gap_rate
+        if fn_elastic + fn_damping < 0.0:
+            fn_damping = -fn_elastic
+        fn = fn_elastic + fn_damping
+        ft_trial = ft_history - kt * slide_rate * dt
+        limit = wall_friction[w] * fn
+        ft = ft_trial
+        if abs(ft_trial) > limit:
+            ft = limit if ft_trial > 0.0 else -limit
+        wall_node_dissipation[i, w, 0] = _friction_dissipation(ft_history, ft, slide_rate * dt, kt)
+        wall_node_dissipation[i, w, 1] = -fn_damping * gap_rate * dt
+        wall_ft_new[i, w] = ft
+        wall_node_force[i, w, 0] = fn * nx + ft * tx
+        wall_node_force[i, w, 1] = fn * ny + ft * ty
+        wall_node_energy[i, w] = 0.5 * kn * gap * gap + 0.5 * ft * ft / kt

@@ -1,0 +1,646 @@
+"""The model and its state: :class:`Simulation`, the public entry point of the core.
+
+A :class:`Simulation` owns every array of the model (struct of arrays, SI units) and drives the
+compiled step loop of :mod:`fdem_core.solver`. Typical use::
+
+    sim = Simulation(mesh, Material(), CohesiveParameters(), ContactParameters())
+    top = sim.add_wall(point=(0, 0.01), normal=(0, -1), velocity=(0, -0.05))
+    sim.run(10_000)
+    sim.energy()["fracture_energy"], sim.wall_force(top)
+
+Internal sign convention: tension positive (Cauchy stresses of :attr:`element_stress`); the
+soil-mechanics flip happens in the output layer.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+
+from . import solver as _solver
+from .bulk import bulk_geometry, lumped_mass
+from .cohesive import CohesiveState, penalty_stiffness
+from .contact import build_candidate_pairs, segment_tributary_lengths
+from .mesh import Mesh, element_edges
+from .parameters import CohesiveParameters, ContactParameters, Material, SolverParameters
+from .timestep import bulk_frequency_bound, spring_frequency_bound, stable_time_step
+
+__all__ = ["Simulation", "SimulationError"]
+
+_MIXED_LAW_CODE = {"bk": 0, "power": 1}
+
+
+class SimulationError(RuntimeError):
+    """The run cannot go on (non-finite state, ...); the message names step and quantity."""
+
+
+def _incidence(items_nodes: np.ndarray, n_nodes: int):
+    """CSR map node -> (item * 4 + corner) entries, ordered by item then corner."""
+    flat = items_nodes.ravel()
+    order = np.argsort(flat, kind="stable")
+    counts = np.bincount(flat, minlength=n_nodes)
+    ptr = np.zeros(n_nodes + 1, dtype=np.int64)
+    np.cumsum(counts, out=ptr[1:])
+    return ptr, order.astype(np.int64)
+
+
+class Simulation:
+    """A 2D FDEM model: bodies meshed in quads, optional CIEs, contact, rigid walls.
+
+    Parameters
+    ----------
+    mesh : Mesh
+        Bodies (and CIEs, for a breakable mesh) in their stress-free reference configuration.
+    material : Material, optional
+    cohesive : CohesiveParameters, optional
+        Used when ``mesh`` has CIEs.
+    contact : ContactParameters, optional
+    solver : SolverParameters, optional
+    """
+
+    def __init__(self, mesh: Mesh, material: Material | None = None,
+                 cohesive: CohesiveParameters | None = None,
+                 contact: ContactParameters | None = None,
+                 solver: SolverParameters | None = None):
+        if not isinstance(mesh, Mesh):
+            raise TypeError(f"mesh must be a fdem_core.Mesh, got {type(mesh).__name__}")
+        self.mesh = mesh
+        self.material = material or Material()
+        self.cohesive = cohesive or CohesiveParameters()
+        self.contact = contact or ContactParameters()
+        self.solver = solver or SolverParameters()
+        n = mesh.n_nodes
+        m = mesh.n_elements
+        mat = self.material
+
+        # Nodes.
+        self.position = mesh.reference_position.copy()
+        self.velocity = np.zeros((n, 2))
+        self.velocity_previous = np.zeros((n, 2))
+        self.fixed = np.zeros((n, 2), dtype=np.int8)
+        self.prescribed_velocity = np.zeros((n, 2))
+        self.applied_force = np.zeros((n, 2))
+        self._reaction_previous = np.zeros((n, 2))
+        self._internal_force = np.zeros((n, 2))
+        self._contact_force = np.zeros((n, 2))
+
+        # Bulk elements.
+        self.shape_gradient, self.element_area, self.hourglass_vector = bulk_geometry(
+            mesh.reference_position, mesh.element_nodes)
+        self.mass = lumped_mass(mesh.element_nodes, self.element_area, mat.density, n)
+        if np.any(self.mass <= 0):
+            raise ValueError("every node must belong to an element (a node has no mass)")
+        self.element_force = np.zeros((m, 4, 2))
+        self.element_stress = np.zeros((m, 3))
+        self.element_strain_energy = np.zeros(m)
+        self._element_damping_power = np.zeros(m)
+        self._element_damping_energy = np.zeros(m)
+        self._node_elem_ptr, self._node_elem_entry = _incidence(mesh.element_nodes, n)
+        element_size = np.sqrt(self.element_area)
+        incident_size = np.bincount(mesh.element_nodes.ravel(), np.repeat(element_size, 4), n)
+        self.node_size = incident_size / np.bincount(mesh.element_nodes.ravel(), minlength=n)
+
+        # Cohesive interface elements.
+        c = mesh.n_cie
+        ref = mesh.reference_position
+        cn = mesh.cie_nodes
+        self.cie_weight = 0.5 * np.linalg.norm(ref[cn[:, 1]] - ref[cn[:, 0]], axis=1)
+        cie_size = np.sqrt(0.5 * self.element_area[mesh.cie_elements].sum(axis=1)) if c else \
+            np.zeros(0)
+        self.kn0, self.ks0 = penalty_stiffness(mat.youngs_modulus, mat.poisson_ratio, cie_size,
+                                               self.cohesive.penalty_factor)
+        self.kn0 = np.ascontiguousarray(self.kn0, dtype=np.float64).reshape(c)
+        self.ks0 = np.ascontiguousarray(self.ks0, dtype=np.float64).reshape(c)
+        self.cie_state = CohesiveState.empty(c)
+        self._cie_damping_energy = np.zeros(c)
+        self._node_cie_ptr, self._node_cie_entry = _incidence(cn, n)
+
+        # Contact surfaces: every element edge is a potential segment.
+        self.seg_nodes = element_edges(mesh.element_nodes)
+        self.seg_element = np.repeat(np.arange(m, dtype=np.int64), 4)
+        self.seg_body = mesh.element_body[self.seg_element]
+        self.seg_size = element_size[self.seg_element]
+        self.node_body = mesh.node_body()
+        self.seg_active = self._initial_active_segments()
+        # For the contact exclusions: the (first) element of each node and the CIE of each edge.
+        self._node_element = np.zeros(n, dtype=np.int64)
+        self._node_element[mesh.element_nodes[::-1].ravel()] = np.repeat(
+            np.arange(m - 1, -1, -1, dtype=np.int64), 4)
+        self._edge_cie = np.full(4 * m, -1, dtype=np.int64)
+        self._edge_cie[mesh.cie_edges.ravel()] = np.repeat(np.arange(c, dtype=np.int64), 2)
+        self._node_contact_dissipation = np.zeros((n, 2))
+        self._node_local_damping_energy = np.zeros(n)
+        self._pairs_capacity = 0
+        self._pair_count = np.array([-1], dtype=np.int64)
+        self._contact_nodes = np.zeros(0, dtype=np.int64)
+
+        # Walls (half-planes), grown by add_wall.
+        self.wall_point = np.zeros((0, 2))
+        self.wall_normal = np.zeros((0, 2))
+        self.wall_velocity = np.zeros((0, 2))
+        self._wall_displacement_step = np.zeros((0, 2))
+        self.wall_mode = np.zeros(0, dtype=np.int64)
+        self.wall_target_force = np.zeros(0)
+        self.wall_gain = np.zeros(0)
+        self.wall_max_speed = np.zeros(0)
+        self.wall_friction = np.zeros(0)
+        self._wall_force = np.zeros((0, 2))
+        self._wall_force_previous = np.zeros((0, 2))
+        self._wall_work = np.zeros(0)
+        self._work_accumulator = np.zeros(2)  # [applied loads, supports]
+
+        self._refresh_contact_surfaces()
+
+        # Time step and damping.
+        sp = self.solver
+        omega2_bulk = bulk_frequency_bound(self.shape_gradient, self.element_area,
+                                           self.hourglass_vector, mat.density, mat.lame_lambda,
+                                           mat.shear_modulus, sp.hourglass_coefficient)
+        pairs_a = np.concatenate([cn[:, 0], cn[:, 1]])
+        pairs_b = np.concatenate([cn[:, 3], cn[:, 2]])
+        springs = np.concatenate([self.kn0, self.kn0]) * np.concatenate(
+            [self.cie_weight, self.cie_weight])
+        omega2_cie = spring_frequency_bound(pairs_a, pairs_b, springs, self.mass)
+        self.omega_max = float(np.sqrt(omega2_bulk + omega2_cie + self._contact_frequency2()))
+        xi = sp.damping_coefficient if sp.damping_kind == "stiffness" else 0.0
+        self.damping_beta = 2.0 * xi / self.omega_max
+        self.local_damping = sp.damping_coefficient if sp.damping_kind == "local" else 0.0
+        self.dt = stable_time_step(omega2_bulk, omega2_cie, self._contact_frequency2(),
+                                   sp.safety_factor, xi)
+        self.step = 0
+        self._started = False
+        self._initial_energy = 0.0
+        self.wall_clock = 0.0
+
+    # ------------------------------------------------------------------ set-up
+    def _initial_active_segments(self) -> np.ndarray:
+        """Body-boundary edges: not shared with another element, and not a CIE face."""
+        edges = self.seg_nodes
+        origin = self.mesh.node_origin
+        lo = np.minimum(origin[edges[:, 0]], origin[edges[:, 1]])
+        hi = np.maximum(origin[edges[:, 0]], origin[edges[:, 1]])
+        key = np.stack([self.seg_body, lo, hi], axis=1)
+        _, inverse, counts = np.unique(key, axis=0, return_inverse=True, return_counts=True)
+        return (counts[inverse.ravel()] == 1).astype(np.int8)
+
+    def _contact_frequency2(self) -> float:
+        k = (self.contact.normal_penalty_factor * self.material.youngs_modulus
+             / self.node_size * self.node_tributary)
+        nodes = np.flatnonzero(self.node_tributary > 0)
+        return spring_frequency_bound(nodes, nodes, k[nodes], self.mass)
+
+    def _refresh_contact_surfaces(self):
+        """Recompute contact nodes, tributary lengths and the pair list; keep friction history."""
+        n = self.mesh.n_nodes
+        old_nodes = self._contact_nodes
+        old_count = max(int(self._pair_count[0]), 0)
+        old_keys = old_ft = None
+        if old_count:
+            old_keys = (old_nodes[self._pair_node[:old_count]] * len(self.seg_nodes)
+                        + self._pair_seg[:old_count])
+            old_ft = self._pair_ft_old[:old_count].copy()
+        old_wall_ft = {}
+        if len(old_nodes) and hasattr(self, "_wall_ft_old"):
+            old_wall_ft = {int(node): self._wall_ft_old[i].copy()
+                           for i, node in enumerate(old_nodes)}
+
+        self.active_segments = np.flatnonzero(self.seg_active).astype(np.int64)
+        self.node_tributary = segment_tributary_lengths(self.mesh.reference_position,
+                                                        self.seg_nodes, self.seg_active, n)
+        self._contact_nodes = np.flatnonzero(self.node_tributary > 0).astype(np.int64)
+        k = len(self._contact_nodes)
+        self._verlet_margin = self.solver.verlet_margin * float(self.node_size.min())
+        pair_node, pair_seg = build_candidate_pairs(
+            self.position, self._contact_nodes, self.seg_nodes, self.seg_element,
+            self.active_segments, self.mesh.element_nodes, self.mesh.node_origin,
+            self._verlet_margin, node_element=self._node_element, edge_cie=self._edge_cie,
+            cie_elements=self.mesh.cie_elements, cie_released=self.cie_state.cie_released)
+        count = len(pair_node)
+        self._allocate_pairs(max(4 * count, 1024, self._pairs_capacity))
+        self._pair_node[:count] = pair_node
+        self._pair_seg[:count] = pair_seg
+        self._pair_count[0] = count
+        if old_count:
+            new_keys = self._contact_nodes[pair_node] * len(self.seg_nodes) + pair_seg
+            where = np.searchsorted(old_keys, new_keys)
+            where = np.minimum(where, old_count - 1)
+            match = old_keys[where] == new_keys
+            self._pair_ft_old[:count] = np.where(match, old_ft[where], 0.0)
+        self._pair_start = np.zeros(k + 1, dtype=np.int64)
+        np.cumsum(np.bincount(pair_node, minlength=k), out=self._pair_start[1:])
+        self._build_position = self.position[self._contact_nodes].copy()
+        n_walls = len(self.wall_point)
+        self._wall_ft_old = np.zeros((k, n_walls))
+        for i, node in enumerate(self._contact_nodes):
+            if int(node) in old_wall_ft and old_wall_ft[int(node)].shape[0] == n_walls:
+                self._wall_ft_old[i] = old_wall_ft[int(node)]
+        self._wall_ft_new = np.zeros((k, n_walls))
+        self._wall_node_force = np.zeros((k, n_walls, 2))
+        self._wall_node_energy = np.zeros((k, n_walls))
+        self._wall_node_dissipation = np.zeros((k, n_walls, 2))
+
+    def _allocate_pairs(self, capacity: int):
+        old = self._pairs_capacity
+        if capacity <= old:
+            return
+        keep = max(int(self._pair_count[0]), 0) if old else 0
+        def grow(name, shape, dtype):
+            new = np.zeros(shape, dtype=dtype)
+            if keep:
+                new[:keep] = getattr(self, name)[:keep]
+            setattr(self, name, new)
+        grow("_pair_node", capacity, np.int64)
+        grow("_pair_seg", capacity, np.int64)
+        grow("_pair_ft_old", capacity, np.float64)
+        self._pair_ft_new = np.zeros(capacity)
+        self._pair_force = np.zeros((capacity, 2))
+        self._pair_xi = np.zeros(capacity)
+        self._pair_gap = np.zeros(capacity)
+        self._pair_state = np.zeros(capacity, dtype=np.int8)
+        self._pair_energy = np.zeros(capacity)
+        self._pair_dissipation = np.zeros((capacity, 2))
+        self._pairs_capacity = capacity
+
+    def add_wall(self, point, normal, velocity=(0.0, 0.0), friction=None) -> int:
+        """Add a rigid wall: the half-plane on the far side of the line through ``point``.
+
+        Parameters
+        ----------
+        point : (2,) array_like
+            A point of the wall line (m).
+        normal : (2,) array_like
+            Normal pointing into the sample (normalised here).
+        velocity : (2,) array_like
+            Prescribed wall velocity (m/s).
+        friction : float, optional
+            Coulomb coefficient against this wall (default ``contact.wall_friction``).
+
+        Returns
+        -------
+        int
+            The wall's index.
+        """
+        point = np.asarray(point, dtype=np.float64).reshape(2)
+        normal = np.asarray(normal, dtype=np.float64).reshape(2)
+        norm = np.linalg.norm(normal)
+        if not np.isfinite(norm) or norm == 0:
+            raise ValueError(f"normal must be a non-zero vector, got {normal}")
+        friction = self.contact.wall_friction if friction is None else float(friction)
+        if friction < 0:
+            raise ValueError(f"friction must be >= 0, got {friction}")
+        self.wall_point = np.vstack([self.wall_point, point])
+        self.wall_normal = np.vstack([self.wall_normal, normal / norm])
+        self.wall_velocity = np.vstack([self.wall_velocity, np.asarray(velocity, float)])
+        self._wall_displacement_step = np.vstack([self._wall_displacement_step, np.zeros(2)])
+        self.wall_mode = np.append(self.wall_mode, 0)
+        self.wall_target_force = np.append(self.wall_target_force, 0.0)
+        self.wall_gain = np.append(self.wall_gain, 0.0)
+        self.wall_max_speed = np.append(self.wall_max_speed, 0.0)
+        self.wall_friction = np.append(self.wall_friction, friction)
+        self._wall_force = np.vstack([self._wall_force, np.zeros(2)])
+        self._wall_force_previous = np.vstack([self._wall_force_previous, np.zeros(2)])
+        self._wall_work = np.append(self._wall_work, 0.0)
+        k = len(self._contact_nodes)
+        self._wall_ft_old = np.hstack([self._wall_ft_old, np.zeros((k, 1))])
+        self._wall_ft_new = np.zeros_like(self._wall_ft_old)
+        self._wall_node_force = np.zeros((k, len(self.wall_point), 2))
+        self._wall_node_energy = np.zeros((k, len(self.wall_point)))
+        self._wall_node_dissipation = np.zeros((k, len(self.wall_point), 2))
+        return len(self.wall_point) - 1
+
+    def set_wall_velocity(self, wall: int, velocity):
+        """Prescribe the velocity (m/s) of ``wall`` (turns a servo wall back to prescribed)."""
+        self.wall_mode[wall] = 0
+        self.wall_velocity[wall] = np.asarray(velocity, dtype=np.float64).reshape(2)
+
+    def set_wall_servo(self, wall: int, target_force: float, gain: float, max_speed: float):
+        """Servo-control ``wall``: normal speed = gain * (target - carried normal force).
+
+        Parameters
+        ----------
+        target_force : float
+            Normal force the wall should carry (N/m), compressive positive.
+        gain : float
+            m/s per N/m; stable when ``gain * k_sample * dt`` is well below 1.
+        max_speed : float
+            Bound on the servo speed (m/s).
+        """
+        if target_force < 0 or gain < 0 or max_speed < 0:
+            raise ValueError("target_force, gain and max_speed must be >= 0")
+        self.wall_mode[wall] = 1
+        self.wall_target_force[wall] = target_force
+        self.wall_gain[wall] = gain
+        self.wall_max_speed[wall] = max_speed
+
+    def wall_force(self, wall: int) -> np.ndarray:
+        """Force (N/m) the particles exert on ``wall`` at the current step, shape (2,)."""
+        return self._wall_force[wall].copy()
+
+    def wall_normal_force(self, wall: int) -> float:
+        """Compressive normal force (N/m) carried by ``wall``."""
+        return float(-self._wall_force[wall] @ self.wall_normal[wall])
+
+    def fix_nodes(self, nodes, directions="xy", velocity=(0.0, 0.0)):
+        """Prescribe the velocity (m/s) of ``nodes`` in the given directions ('x', 'y', 'xy')."""
+        nodes = np.asarray(nodes, dtype=np.int64)
+        for d, axis in enumerate("xy"):
+            if axis in directions:
+                self.fixed[nodes, d] = 1
+                self.prescribed_velocity[nodes, d] = velocity[d]
+                self.velocity[nodes, d] = velocity[d]
+
+    # ------------------------------------------------------------------ running
+    def run(self, n_steps: int, progress=None, progress_every: float = 10.0):
+        """Advance ``n_steps`` time steps.
+
+        Parameters
+        ----------
+        n_steps : int
+        progress : callable(sim), optional
+            Called about every ``progress_every`` seconds of wall-clock time.
+        """
+        if n_steps < 0:
+            raise ValueError(f"n_steps must be >= 0, got {n_steps}")
+        if not self._started:
+            self._advance(1, skip_first_move=True)
+            self._started = True
+            ledger = self._ledger_raw()
+            self._initial_energy = sum(ledger[name] for name in (
+                "strain_energy", "cohesive_energy", "contact_energy", "kinetic_energy"))
+        remaining = int(n_steps)
+        last = time.perf_counter()
+        while remaining > 0:
+            chunk = remaining if progress is None else min(remaining, 2000)
+            self._advance(chunk, skip_first_move=False)
+            remaining -= chunk
+            if progress is not None and time.perf_counter() - last > progress_every:
+                progress(self)
+                last = time.perf_counter()
+        return self
+
+    def run_until(self, condition, max_steps: int, check_every: int = 100) -> bool:
+        """Run until ``condition(sim)`` is true, checking every ``check_every`` steps.
+
+        Returns
+        -------
+        bool
+            Whether the condition was met within ``max_steps``.
+        """
+        done = 0
+        while done < max_steps:
+            chunk = min(check_every, max_steps - done)
+            self.run(chunk)
+            done += chunk
+            if condition(self):
+                return True
+        return False
+
+    def evaluate(self) -> np.ndarray:
+        """Evaluate forces, stresses, energies and CIE state at the current positions; no step.
+
+        Nothing moves and no time passes: the driver evaluates once with a zero time step, so the
+        velocities, the step count and the work and damping accumulators stay as they were, while
+        :attr:`element_stress`, the stored energies, the contact forces and the CIE state are
+        computed at the current :attr:`position` (and :attr:`velocity`, for the damping terms).
+        The CIE history follows the positions, so a CIE can initiate or damage here. Use it to
+        probe the response to positions set by hand (a prescribed rigid rotation, a
+        finite-difference stiffness); :meth:`run` later starts from the same state.
+
+        Returns
+        -------
+        ndarray, shape (n_nodes, 2)
+            Out-of-balance nodal force ``f_ext + f_contact - f_int`` (N/m).
+        """
+        saved = self.velocity.copy(), self.velocity_previous.copy(), self.fixed
+        dt = self.dt
+        # A zero step updates no velocity and accumulates no work or dissipation; without
+        # supports the driver computes no reaction (which would divide by dt).
+        self.dt = 0.0
+        self.fixed = np.zeros_like(saved[2])
+        try:
+            self._advance(1, skip_first_move=True)
+        finally:
+            self.dt = dt
+            self.velocity[...], self.velocity_previous[...] = saved[0], saved[1]
+            self.fixed = saved[2]
+        return self.applied_force + self._contact_force - self._internal_force
+
+    def _advance(self, n_steps, skip_first_move):
+        start = time.perf_counter()
+        st = self.cie_state
+        law = self.cohesive
+        tan_phi = float(np.tan(np.radians(law.friction_angle)))
+        E = self.material.youngs_modulus
+        has_applied = bool(np.any(self.applied_force != 0.0))
+        fixed_nodes = np.flatnonzero(self.fixed.any(axis=1)).astype(np.int64)
+        while n_steps > 0:
+            status, done, needed = _solver._advance(
+                n_steps, self.step + (0 if skip_first_move else 1), self.dt, skip_first_move,
+                self.position, self.velocity, self.velocity_previous, self.mass, self.fixed,
+                self.prescribed_velocity, fixed_nodes, self.applied_force, has_applied,
+                self._reaction_previous, self._node_elem_ptr, self._node_elem_entry,
+                self._node_cie_ptr, self._node_cie_entry, self._internal_force,
+                self._contact_force,
+                self.mesh.element_nodes, self.shape_gradient, self.element_area,
+                self.hourglass_vector, self.material.lame_lambda, self.material.shear_modulus,
+                self.solver.hourglass_coefficient, self.damping_beta,
+                self.element_force, self.element_stress, self.element_strain_energy,
+                self._element_damping_power, self._element_damping_energy,
+                self.mesh.cie_nodes, self.cie_weight, self.kn0, self.ks0,
+                law.tensile_strength, law.cohesion, tan_phi, law.fracture_energy_mode_1,
+                law.fracture_energy_mode_2, _MIXED_LAW_CODE[law.mixed_mode_law],
+                law.mixed_mode_exponent, self.contact.friction, self.damping_beta,
+                law.release_fraction,
+                st.point_initiated, st.point_damage, st.point_dm0, st.point_teff0,
+                st.point_dmf, st.point_dm_max, st.point_slip, st.point_traction,
+                st.point_separation, st.cie_failure_step, st.cie_failure_mode,
+                st.cie_released, st.cie_fracture_energy, st.cie_friction_energy,
+                st.cie_elastic_energy, st.cie_damping_power, self._cie_damping_energy,
+                st.cie_force,
+                self._contact_nodes, self.node_tributary, self.node_size, self.node_body,
+                self.mesh.node_origin, self._node_element, self._edge_cie,
+                self.mesh.cie_elements, self.seg_nodes, self.seg_element, self.seg_body,
+                self.seg_size, self.active_segments,
+                self.contact.normal_penalty_factor * E,
+                self.contact.tangential_penalty_factor * E,
+                self.contact.friction, self.contact.damping_ratio, self._verlet_margin,
+                self._pair_node, self._pair_seg, self._pair_start, self._pair_count,
+                self._pair_ft_old, self._pair_ft_new, self._pair_force, self._pair_xi,
+                self._pair_gap, self._pair_state, self._pair_energy, self._pair_dissipation,
+                self._build_position, self._node_contact_dissipation,
+                self.wall_point, self.wall_normal, self.wall_velocity,
+                self._wall_displacement_step, self.wall_mode, self.wall_target_force,
+                self.wall_gain, self.wall_max_speed, self.wall_friction, self._wall_force,
+                self._wall_force_previous, self._wall_ft_old, self._wall_ft_new,
+                self._wall_node_force, self._wall_node_energy, self._wall_node_dissipation,
+                self._wall_work, self.local_damping, self._node_local_damping_energy,
+                self._work_accumulator)
+            if skip_first_move:
+                # The initial evaluation is step 0; later steps count from 1.
+                self.step += max(done - 1, 0)
+            else:
+                self.step += done
+            n_steps -= done
+            if status == _solver.STATUS_GROW_PAIRS:
+                self._allocate_pairs(2 * int(needed))
+                self._pair_count[0] = -1  # force a rebuild when the step is redone
+                skip_first_move = True  # positions of the interrupted step already moved
+                self.step += 1 if done == 0 and not skip_first_move else 0
+                continue
+            if status == _solver.STATUS_SURFACES_CHANGED:
+                # Faces of failed CIEs are contact surfaces; 2 marks a release already seen.
+                self.seg_active[self.mesh.cie_edges[self.cie_failed].ravel()] = 1
+                st.cie_released[st.cie_released == 1] = 2
+                self._refresh_contact_surfaces()
+                skip_first_move = False
+                continue
+            if status == _solver.STATUS_NOT_FINITE:
+                raise SimulationError(f"non-finite wall forces at step {self.step}: the run "
+                                      "became unstable (time step, penalties or loading rate)")
+            skip_first_move = False
+        if not np.all(np.isfinite(self.position)):
+            bad = int(np.flatnonzero(~np.isfinite(self.position).all(axis=1))[0])
+            raise SimulationError(f"non-finite position of node {bad} at step {self.step}")
+        self.wall_clock += time.perf_counter() - start
+
+    # ------------------------------------------------------------------ readout
+    @property
+    def time(self) -> float:
+        """Simulated time (s) of the current configuration ``x_n``."""
+        return self.step * self.dt
+
+    @property
+    def cie_damage(self) -> np.ndarray:
+        """Damage of each CIE (mean of its two integration points), shape (n_cie,)."""
+        return self.cie_state.point_damage.mean(axis=1)
+
+    @property
+    def cie_failed(self) -> np.ndarray:
+        """Whether each CIE has failed (both points at D = 1), shape (n_cie,) bool."""
+        return self.cie_state.cie_failure_step >= 0
+
+    @property
+    def cie_failure_mode(self) -> np.ndarray:
+        """0 intact / 1 tension-initiated / 2 shear-initiated, shape (n_cie,) int8."""
+        return self.cie_state.cie_failure_mode
+
+    @property
+    def cie_dissipated_energy(self) -> np.ndarray:
+        """Fracture energy dissipated by each CIE (J/m), shape (n_cie,)."""
+        return self.cie_state.cie_fracture_energy.copy()
+
+    def fragment_id(self) -> np.ndarray:
+        """Fragment of each element: elements joined by intact CIEs (or shared nodes) share an id.
+
+        Returns
+        -------
+        ndarray of int64, shape (n_elements,)
+            Ids numbered 0.. in order of first element.
+        """
+        m = self.mesh.n_elements
+        if self.mesh.n_cie:
+            intact = ~self.cie_failed
+            pairs = self.mesh.cie_elements[intact]
+        else:
+            pairs = np.zeros((0, 2), dtype=np.int64)
+        # Elements that share a node (unbreakable meshes) are linked through the node's first
+        # element.
+        flat = self.mesh.element_nodes.ravel()
+        first_user = np.full(self.mesh.n_nodes, -1, dtype=np.int64)
+        _, first_index = np.unique(flat, return_index=True)
+        first_user[flat[first_index]] = first_index // 4
+        links = np.vstack([pairs, np.stack([first_user[flat], np.arange(len(flat)) // 4], axis=1)])
+        graph = coo_matrix((np.ones(len(links)), (links[:, 0], links[:, 1])), shape=(m, m))
+        _, labels = connected_components(graph, directed=False)
+        _, first = np.unique(labels, return_index=True)
+        rank = np.empty(len(first), dtype=np.int64)
+        rank[np.argsort(np.argsort(first))] = np.arange(len(first))
+        return rank[labels]
+
+    def contacts(self) -> dict:
+        """Active contacts at the current step (body-body pairs and wall contacts).
+
+        Returns
+        -------
+        dict of ndarray, each shape (n_contacts,)
+            ``node`` (slave node), ``body_a`` (slave body), ``body_b`` (master body, or
+            ``-1 - wall`` for a wall), ``x``, ``y`` (contact point, m), ``nx``, ``ny`` (unit
+            normal from the master towards the slave), ``normal_force``, ``tangential_force``
+            (N/m; normal compressive positive).
+        """
+        count = max(int(self._pair_count[0]), 0)
+        active = np.flatnonzero(self._pair_state[:count] == 1)
+        nodes = self._contact_nodes[self._pair_node[active]]
+        segs = self._pair_seg[active]
+        a, b = self.seg_nodes[segs, 0], self.seg_nodes[segs, 1]
+        tangent = self.position[b] - self.position[a]
+        tangent /= np.linalg.norm(tangent, axis=1)[:, None]
+        normal = np.stack([tangent[:, 1], -tangent[:, 0]], axis=1)
+        force = self._pair_force[active]
+        out = {
+            "node": nodes, "body_a": self.node_body[nodes], "body_b": self.seg_body[segs],
+            "x": self.position[nodes, 0], "y": self.position[nodes, 1],
+            "nx": normal[:, 0], "ny": normal[:, 1],
+            "normal_force": np.einsum("ij,ij->i", force, normal),
+            "tangential_force": np.einsum("ij,ij->i", force, tangent),
+        }
+        wall_i, wall_w = np.nonzero(self._wall_node_energy > 0)
+        if len(wall_i):
+            wn = self._contact_nodes[wall_i]
+            wf = self._wall_node_force[wall_i, wall_w]
+            normal = self.wall_normal[wall_w]
+            tangent = np.stack([-normal[:, 1], normal[:, 0]], axis=1)
+            extra = {
+                "node": wn, "body_a": self.node_body[wn], "body_b": -1 - wall_w,
+                "x": self.position[wn, 0], "y": self.position[wn, 1],
+                "nx": normal[:, 0], "ny": normal[:, 1],
+                "normal_force": np.einsum("ij,ij->i", wf, normal),
+                "tangential_force": np.einsum("ij,ij->i", wf, tangent),
+            }
+            out = {key: np.concatenate([out[key], extra[key]]) for key in out}
+        return out
+
+    def _ledger_raw(self) -> dict:
+        count = max(int(self._pair_count[0]), 0)
+        st = self.cie_state
+        v_mid = 0.5 * (self.velocity + self.velocity_previous)
+        kinetic = 0.5 * float(np.sum(self.mass[:, None] * v_mid * v_mid))
+        contact = (float(np.sum(self._pair_energy[:count] * (self._pair_state[:count] == 1)))
+                   + float(self._wall_node_energy.sum()))
+        return {
+            "external_work": float(self._wall_work.sum() + self._work_accumulator.sum()),
+            "strain_energy": float(self.element_strain_energy.sum()),
+            "cohesive_energy": float(st.cie_elastic_energy.sum()),
+            "contact_energy": contact,
+            "fracture_energy": float(st.cie_fracture_energy.sum()),
+            "friction_energy": float(st.cie_friction_energy.sum()
+                                     + self._node_contact_dissipation[:, 0].sum()),
+            "damping_energy": float(self._element_damping_energy.sum()
+                                    + self._cie_damping_energy.sum()
+                                    + self._node_contact_dissipation[:, 1].sum()
+                                    + self._node_local_damping_energy.sum()),
+            "kinetic_energy": kinetic,
+        }
+
+    def energy(self) -> dict:
+        """The energy ledger at the current step (J/m), DESIGN §3.
+
+        Returns
+        -------
+        dict
+            ``external_work, strain_energy, cohesive_energy, contact_energy, fracture_energy,
+            friction_energy, damping_energy, kinetic_energy, initial_energy,
+            energy_balance_error`` where the balance error is
+            ``initial + external - (stored + dissipated + kinetic)``.
+        """
+        ledger = self._ledger_raw()
+        ledger["initial_energy"] = self._initial_energy
+        accounted = sum(ledger[name] for name in (
+            "strain_energy", "cohesive_energy", "contact_energy", "fracture_energy",
+            "friction_energy", "damping_energy", "kinetic_energy"))
+        ledger["energy_balance_error"] = (self._initial_energy + ledger["external_work"]
+                                          - accounted)
+        return ledger

@@ -1,0 +1,288 @@
+"""The explicit time-step driver: one compiled loop over steps, no Python inside.
+
+Central-difference integration with lumped masses. One step ``n`` of :func:`_advance`:
+
+1. move the walls and the nodes: ``x_n = x_{n-1} + dt v_{n-1/2}`` (skipped on the very first
+   evaluation of a run, which computes the forces at the initial configuration);
+2. refresh the Verlet contact list when a contact node moved more than half the margin;
+3. internal forces at ``x_n``: bulk quads and CIEs, each into its own slot, then gathered per
+   node in a fixed order (no scatter-add in parallel loops: bit-identical for any thread count);
+4. contact forces (node-to-segment and node-to-wall), scattered serially in pair order;
+5. external work of walls, applied loads and supports (trapezoidal rule);
+6. ``v_{n+1/2} = v_{n-1/2} + dt (f_ext + f_contact - f_int) / m``; supports and servo walls.
+
+After a call the arrays hold ``x_n``, ``v_{n+1/2}`` and ``v_{n-1/2}`` (``velocity_previous``), and
+every stored energy is evaluated at ``x_n``; :func:`_ledger` turns them into the energy ledger.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit, prange
+
+from .bulk import _quad_force
+from .cohesive import _cie_force
+from .contact import _build_candidates, _segment_contact, _wall_contact
+
+STATUS_DONE = 0
+STATUS_GROW_PAIRS = 1
+STATUS_SURFACES_CHANGED = 2
+STATUS_NOT_FINITE = 3
+
+# Ledger slots (J/m), see DESIGN §3 "Energy ledger".
+LEDGER_NAMES = ("external_work", "strain_energy", "cohesive_energy", "contact_energy",
+                "fracture_energy", "friction_energy", "damping_energy", "kinetic_energy",
+                "initial_energy", "energy_balance_error")
+
+
+@njit(cache=True)
+def _transfer_history(old_node, old_seg, old_ft, n_old, new_node, new_seg, new_ft, n_new):
+    """Carry tangential forces from the old pair list to the new one (both sorted by key)."""
+    j = 0
+    for p in range(n_new):
+        new_ft[p] = 0.0
+        while j < n_old and (old_node[j] < new_node[p] or
+                             (old_node[j] == new_node[p] and old_seg[j] < new_seg[p])):
+            j += 1
+        if j < n_old and old_node[j] == new_node[p] and old_seg[j] == new_seg[p]:
+            new_ft[p] = old_ft[j]
+
+
+@njit(parallel=True, cache=True)
+def _advance(n_steps, step_start, dt, skip_first_move,
+             position, velocity, velocity_previous, mass, fixed, prescribed_velocity,
+             fixed_nodes, applied_force, has_applied_force, reaction_previous,
+             node_elem_ptr, node_elem_entry, node_cie_ptr, node_cie_entry,
+             internal_force, contact_force,
+             element_nodes, shape_gradient, element_area, hourglass_vector,
+             lame_lambda, shear_modulus, hourglass_coefficient, bulk_damping_beta,
+             element_force, element_stress, element_strain_energy, element_damping_power,
+             element_damping_energy,
+             cie_nodes, cie_weight, kn0, ks0, tensile_strength, cohesion, tan_friction_angle,
+             fracture_energy_1, fracture_energy_2, mixed_law, mixed_exponent, cie_friction,
+             cie_damping_beta, release_fraction,
+             point_initiated, point_damage, point_dm0, point_teff0, point_dmf, point_dm_max,
+             point_slip, point_traction, point_separation,
+             cie_failure_step, cie_failure_mode, cie_released,
+             cie_fracture_energy, cie_friction_energy, cie_elastic_energy, cie_damping_power,
+             cie_damping_energy, cie_force,
+             contact_nodes, node_tributary, node_size, node_body, node_origin, node_element,
+             edge_cie, cie_elements,
+             seg_nodes, seg_element, seg_body, seg_size, active_segments,
+             normal_penalty, tangential_penalty, friction, contact_damping, verlet_margin,
+             pair_node, pair_seg, pair_start, pair_count, pair_ft_old, pair_ft_new,
+             pair_force, pair_xi, pair_gap, pair_state, pair_energy, pair_dissipation,
+             build_position, node_contact_dissipation,
+             wall_point, wall_normal, wall_velocity, wall_displacement_step, wall_mode,
+             wall_target_force, wall_gain, wall_max_speed, wall_friction,
+             wall_force, wall_force_previous, wall_ft_old, wall_ft_new, wall_node_force,
+             wall_node_energy, wall_node_dissipation, wall_work,
+             local_damping, node_local_damping_energy, work_accumulator):
+    """Advance the model by up to ``n_steps`` steps; see the module docstring.
+
+    Returns
+    -------
+    status : int
+        ``STATUS_DONE``, ``STATUS_GROW_PAIRS`` (the pair arrays are too small: grow them and call
+        again with ``skip_first_move=True``), ``STATUS_SURFACES_CHANGED`` (a CIE failed or was
+        released: refresh the contact surfaces and call again) or ``STATUS_NOT_FINITE``.
+    steps_done : int
+        Completed steps (forces and velocity update done).
+    needed : int
+        The pair count needed when growing.
+    """
+    n_nodes = position.shape[0]
+    n_elements = element_nodes.shape[0]
+    n_cie = cie_nodes.shape[0]
+    n_contact = contact_nodes.shape[0]
+    n_walls = wall_point.shape[0]
+    for k in range(n_steps):
+        step = step_start + k
+        # 1. Move walls and nodes.
+        if not (k == 0 and skip_first_move):
+            for w in range(n_walls):
+                for d in range(2):
+                    wall_displacement_step[w, d] = dt * wall_velocity[w, d]
+                    wall_point[w, d] += wall_displacement_step[w, d]
+            for i in prange(n_nodes):
+                position[i, 0] += dt * velocity[i, 0]
+                position[i, 1] += dt * velocity[i, 1]
+        # 2. Verlet list still valid?
+        rebuild = pair_count[0] < 0
+        if not rebuild:
+            for i in range(n_contact):
+                node = contact_nodes[i]
+                dx = position[node, 0] - build_position[i, 0]
+                dy = position[node, 1] - build_position[i, 1]
+                if dx * dx + dy * dy > 0.25 * verlet_margin * verlet_margin:
+                    rebuild = True
+                    break
+        if rebuild and n_contact > 0:
+            capacity = pair_node.shape[0]
+            new_node = np.empty(capacity, dtype=np.int64)
+            new_seg = np.empty(capacity, dtype=np.int64)
+            count = _build_candidates(position, contact_nodes, seg_nodes, seg_element,
+                                      active_segments, element_nodes, node_origin,
+                                      node_element, edge_cie, cie_elements, cie_released,
+                                      verlet_margin, new_node, new_seg)
+            if count > capacity:
+                return STATUS_GROW_PAIRS, k, count
+            n_old = max(pair_count[0], 0)
+            _transfer_history(pair_node, pair_seg, pair_ft_old, n_old,
+                              new_node, new_seg, pair_ft_new, count)
+            for p in range(count):
+                pair_node[p] = new_node[p]
+                pair_seg[p] = new_seg[p]
+                pair_ft_old[p] = pair_ft_new[p]
+            pair_count[0] = count
+            for i in range(n_contact + 1):
+                pair_start[i] = 0
+            for p in range(count):
+                pair_start[pair_node[p] + 1] += 1
+            for i in range(n_contact):
+                pair_start[i + 1] += pair_start[i]
+            for i in range(n_contact):
+                build_position[i, 0] = position[contact_nodes[i], 0]
+                build_position[i, 1] = position[contact_nodes[i], 1]
+        # 3. Internal forces.
+        for e in prange(n_elements):
+            _quad_force(e, position, velocity, element_nodes, shape_gradient, element_area,
+                        hourglass_vector, lame_lambda, shear_modulus, hourglass_coefficient,
+                        bulk_damping_beta, element_force, element_stress,
+                        element_strain_energy, element_damping_power)
+            element_damping_energy[e] += element_damping_power[e] * dt
+        for c in prange(n_cie):
+            _cie_force(c, step, position, velocity, cie_nodes, cie_weight, kn0, ks0,
+                       tensile_strength, cohesion, tan_friction_angle, fracture_energy_1,
+                       fracture_energy_2, mixed_law, mixed_exponent, cie_friction,
+                       cie_damping_beta, release_fraction,
+                       point_initiated, point_damage, point_dm0, point_teff0, point_dmf,
+                       point_dm_max, point_slip, point_traction, point_separation,
+                       cie_failure_step, cie_failure_mode, cie_released,
+                       cie_fracture_energy, cie_friction_energy, cie_elastic_energy,
+                       cie_damping_power, cie_force)
+            cie_damping_energy[c] += cie_damping_power[c] * dt
+        for i in prange(n_nodes):
+            fx = 0.0
+            fy = 0.0
+            for q in range(node_elem_ptr[i], node_elem_ptr[i + 1]):
+                entry = node_elem_entry[q]
+                fx += element_force[entry // 4, entry % 4, 0]
+                fy += element_force[entry // 4, entry % 4, 1]
+            for q in range(node_cie_ptr[i], node_cie_ptr[i + 1]):
+                entry = node_cie_entry[q]
+                fx += cie_force[entry // 4, entry % 4, 0]
+                fy += cie_force[entry // 4, entry % 4, 1]
+            internal_force[i, 0] = fx
+            internal_force[i, 1] = fy
+            contact_force[i, 0] = 0.0
+            contact_force[i, 1] = 0.0
+        # 4. Contact forces.
+        for i in prange(n_contact):
+            _segment_contact(i, dt, position, velocity, mass, contact_nodes, node_tributary,
+                             node_size, node_body, pair_start, pair_seg, seg_nodes,
+                             seg_element, element_nodes, seg_body, seg_size, normal_penalty,
+                             tangential_penalty, friction, contact_damping, pair_ft_old,
+                             pair_ft_new, pair_force, pair_xi, pair_gap, pair_state,
+                             pair_energy, pair_dissipation)
+            _wall_contact(i, dt, position, velocity, mass, contact_nodes, node_tributary,
+                          node_size, wall_point, wall_normal, wall_velocity, wall_friction,
+                          normal_penalty, tangential_penalty, contact_damping, wall_ft_old,
+                          wall_ft_new, wall_node_force, wall_node_energy,
+                          wall_node_dissipation)
+            node = contact_nodes[i]
+            for p in range(pair_start[i], pair_start[i + 1]):
+                node_contact_dissipation[node, 0] += pair_dissipation[p, 0]
+                node_contact_dissipation[node, 1] += pair_dissipation[p, 1]
+            for w in range(n_walls):
+                node_contact_dissipation[node, 0] += wall_node_dissipation[i, w, 0]
+                node_contact_dissipation[node, 1] += wall_node_dissipation[i, w, 1]
+        for p in range(max(pair_count[0], 0)):
+            pair_ft_old[p] = pair_ft_new[p]
+            if pair_state[p] == 1:
+                s = pair_seg[p]
+                node = contact_nodes[pair_node[p]]
+                a = seg_nodes[s, 0]
+                b = seg_nodes[s, 1]
+                xi = pair_xi[p]
+                for d in range(2):
+                    f = pair_force[p, d]
+                    contact_force[node, d] += f
+                    contact_force[a, d] -= (1.0 - xi) * f
+                    contact_force[b, d] -= xi * f
+        for w in range(n_walls):
+            wall_force_previous[w, 0] = wall_force[w, 0]
+            wall_force_previous[w, 1] = wall_force[w, 1]
+            wall_force[w, 0] = 0.0
+            wall_force[w, 1] = 0.0
+        for i in range(n_contact):
+            node = contact_nodes[i]
+            for w in range(n_walls):
+                wall_ft_old[i, w] = wall_ft_new[i, w]
+                for d in range(2):
+                    contact_force[node, d] += wall_node_force[i, w, d]
+                    wall_force[w, d] -= wall_node_force[i, w, d]
+        # 5. External work (trapezoidal in time): walls push with -wall_force.
+        if not (k == 0 and skip_first_move):
+            for w in range(n_walls):
+                dw = 0.0
+                for d in range(2):
+                    dw -= 0.5 * (wall_force[w, d] + wall_force_previous[w, d]) \
+                        * wall_displacement_step[w, d]
+                wall_work[w] += dw
+            if has_applied_force:
+                dw = 0.0
+                for i in range(n_nodes):
+                    dw += dt * (applied_force[i, 0] * velocity[i, 0]
+                                + applied_force[i, 1] * velocity[i, 1])
+                work_accumulator[0] += dw
+        # 6. Velocity update, supports, local damping.
+        for i in prange(n_nodes):
+            for d in range(2):
+                force = applied_force[i, d] + contact_force[i, d] - internal_force[i, d]
+                v_old = velocity[i, d]
+                velocity_previous[i, d] = v_old
+                if fixed[i, d]:
+                    velocity[i, d] = prescribed_velocity[i, d]
+                    continue
+                if local_damping > 0.0 and v_old != 0.0:
+                    damp = local_damping * abs(force)
+                    if v_old > 0.0:
+                        damp = -damp
+                    force += damp
+                    node_local_damping_energy[i] += -damp * v_old * dt
+                velocity[i, d] = v_old + dt * force / mass[i]
+        for j in range(fixed_nodes.shape[0]):
+            i = fixed_nodes[j]
+            for d in range(2):
+                if fixed[i, d]:
+                    force = applied_force[i, d] + contact_force[i, d] - internal_force[i, d]
+                    reaction = mass[i] * (velocity[i, d] - velocity_previous[i, d]) / dt - force
+                    if not (k == 0 and skip_first_move):
+                        work_accumulator[1] += 0.5 * (reaction + reaction_previous[i, d]) \
+                            * dt * velocity_previous[i, d]
+                    reaction_previous[i, d] = reaction
+        # Servo walls: normal speed proportional to the error in the normal force they carry.
+        for w in range(n_walls):
+            if wall_mode[w] == 1:
+                carried = -(wall_force[w, 0] * wall_normal[w, 0]
+                            + wall_force[w, 1] * wall_normal[w, 1])
+                speed = wall_gain[w] * (wall_target_force[w] - carried)
+                speed = min(wall_max_speed[w], max(-wall_max_speed[w], speed))
+                wall_velocity[w, 0] = speed * wall_normal[w, 0]
+                wall_velocity[w, 1] = speed * wall_normal[w, 1]
+        # Health and topology.
+        finite = True
+        for w in range(n_walls):
+            if not (np.isfinite(wall_force[w, 0]) and np.isfinite(wall_force[w, 1])):
+                finite = False
+        if not finite:
+            return STATUS_NOT_FINITE, k + 1, 0
+        # A CIE that failed or was released in this step changes the contact surfaces.
+        changed = False
+        for c in range(n_cie):
+            if cie_failure_step[c] == step or cie_released[c] == 1:
+                changed = True
+        if changed:
+            return STATUS_SURFACES_CHANGED, k + 1, 0
+    return STATUS_DONE, n_steps, 0
