@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import time
 
+import numba
 import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
@@ -31,6 +32,8 @@ from .timestep import bulk_frequency_bound, spring_frequency_bound, stable_time_
 __all__ = ["Simulation", "SimulationError"]
 
 _MIXED_LAW_CODE = {"bk": 0, "power": 1}
+# Below this many elements + CIEs per thread, an extra thread costs more than it saves.
+_ITEMS_PER_THREAD = 3000
 
 
 class SimulationError(RuntimeError):
@@ -170,6 +173,8 @@ class Simulation:
         self.local_damping = sp.damping_coefficient if sp.damping_kind == "local" else 0.0
         self.dt = stable_time_step(omega2_bulk, omega2_cie, self._contact_frequency2(),
                                    sp.safety_factor, xi)
+        # Threads used: at most one per this many elements + CIEs (set 1 to use them all).
+        self.items_per_thread = _ITEMS_PER_THREAD
         self.step = 0
         self._started = False
         self._initial_energy = 0.0
@@ -429,6 +434,17 @@ class Simulation:
         return self.applied_force + self._contact_force - self._internal_force
 
     def _advance(self, n_steps, skip_first_move):
+        # Small models run faster on one thread (a parallel region costs microseconds per step);
+        # the results are bit-identical whatever the thread count.
+        threads = numba.get_num_threads()
+        work = self.mesh.n_elements + self.mesh.n_cie
+        numba.set_num_threads(max(1, min(threads, work // self.items_per_thread)))
+        try:
+            self._advance_threads(n_steps, skip_first_move)
+        finally:
+            numba.set_num_threads(threads)
+
+    def _advance_threads(self, n_steps, skip_first_move):
         start = time.perf_counter()
         st = self.cie_state
         law = self.cohesive
