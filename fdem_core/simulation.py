@@ -137,6 +137,8 @@ class Simulation:
         self._node_contact_dissipation = np.zeros((n, 2))
         self._node_local_damping_energy = np.zeros(n)
         self._pairs_capacity = 0
+        # Room in the contact pair arrays, grown when the driver reports overflow.
+        self.min_pairs_capacity = 1024
         self._pair_count = np.array([-1], dtype=np.int64)
         self._contact_nodes = np.zeros(0, dtype=np.int64)
 
@@ -224,7 +226,7 @@ class Simulation:
             self._verlet_margin, node_element=self._node_element, edge_cie=self._edge_cie,
             cie_elements=self.mesh.cie_elements, cie_released=self.cie_state.cie_released)
         count = len(pair_node)
-        self._allocate_pairs(max(4 * count, 1024, self._pairs_capacity))
+        self._allocate_pairs(max(4 * count, self.min_pairs_capacity, self._pairs_capacity))
         self._pair_node[:count] = pair_node
         self._pair_seg[:count] = pair_seg
         self._pair_count[0] = count
@@ -248,6 +250,7 @@ class Simulation:
         self._wall_node_dissipation = np.zeros((k, n_walls, 2))
 
     def _allocate_pairs(self, capacity: int):
+        capacity = max(int(capacity), 1)
         old = self._pairs_capacity
         if capacity <= old:
             return
@@ -452,9 +455,14 @@ class Simulation:
         E = self.material.youngs_modulus
         has_applied = bool(np.any(self.applied_force != 0.0))
         fixed_nodes = np.flatnonzero(self.fixed.any(axis=1)).astype(np.int64)
+        # The first iteration is a new step, unless it is the evaluation of the current
+        # configuration (the start of a run, or :meth:`evaluate`).
+        first_is_new = not skip_first_move
+        force_rebuild = False
         while n_steps > 0:
             status, done, needed = _solver._advance(
-                n_steps, self.step + (0 if skip_first_move else 1), self.dt, skip_first_move,
+                n_steps, self.step + (1 if first_is_new else 0), self.dt, skip_first_move,
+                force_rebuild,
                 self.position, self.velocity, self.velocity_previous, self.mass, self.fixed,
                 self.prescribed_velocity, fixed_nodes, self.applied_force, has_applied,
                 self._reaction_previous, self._node_elem_ptr, self._node_elem_entry,
@@ -494,18 +502,18 @@ class Simulation:
                 self._wall_node_force, self._wall_node_energy, self._wall_node_dissipation,
                 self._wall_work, self.local_damping, self._node_local_damping_energy,
                 self._work_accumulator)
-            if skip_first_move:
-                # The initial evaluation is step 0; later steps count from 1.
-                self.step += max(done - 1, 0)
-            else:
-                self.step += done
+            self.step += done if first_is_new else max(done - 1, 0)
             n_steps -= done
+            force_rebuild = False
             if status == _solver.STATUS_GROW_PAIRS:
+                # The interrupted step has moved its nodes already: redo it without moving,
+                # rebuilding the pair list into the larger arrays.
                 self._allocate_pairs(2 * int(needed))
-                self._pair_count[0] = -1  # force a rebuild when the step is redone
-                skip_first_move = True  # positions of the interrupted step already moved
-                self.step += 1 if done == 0 and not skip_first_move else 0
+                first_is_new = first_is_new or done > 0
+                skip_first_move = True
+                force_rebuild = True
                 continue
+            first_is_new = True
             if status == _solver.STATUS_SURFACES_CHANGED:
                 # Faces of failed CIEs are contact surfaces; 2 marks a release already seen.
                 self.seg_active[self.mesh.cie_edges[self.cie_failed].ravel()] = 1

@@ -49,7 +49,7 @@ def _transfer_history(old_node, old_seg, old_ft, n_old, new_node, new_seg, new_f
 
 
 @njit(parallel=True, cache=True)
-def _advance(n_steps, step_start, dt, skip_first_move,
+def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild,
              position, velocity, velocity_previous, mass, fixed, prescribed_velocity,
              fixed_nodes, applied_force, has_applied_force, reaction_previous,
              node_elem_ptr, node_elem_entry, node_cie_ptr, node_cie_entry,
@@ -84,7 +84,7 @@ def _advance(n_steps, step_start, dt, skip_first_move,
     -------
     status : int
         ``STATUS_DONE``, ``STATUS_GROW_PAIRS`` (the pair arrays are too small: grow them and call
-        again with ``skip_first_move=True``), ``STATUS_SURFACES_CHANGED`` (a CIE failed or was
+        again with ``skip_first_move=True`` and ``force_rebuild=True``), ``STATUS_SURFACES_CHANGED`` (a CIE failed or was
         released: refresh the contact surfaces and call again) or ``STATUS_NOT_FINITE``.
     steps_done : int
         Completed steps (forces and velocity update done).
@@ -108,7 +108,7 @@ def _advance(n_steps, step_start, dt, skip_first_move,
                 position[i, 0] += dt * velocity[i, 0]
                 position[i, 1] += dt * velocity[i, 1]
         # 2. Verlet list still valid?
-        rebuild = pair_count[0] < 0
+        rebuild = force_rebuild and k == 0
         if not rebuild:
             for i in range(n_contact):
                 node = contact_nodes[i]

@@ -1,0 +1,54 @@
+"""The driver's interruptions (growing the pair list, CIE failures) leave the run unchanged."""
+
+import numpy as np
+
+import fdem_core as fc
+
+
+def _colliding_discs(min_pairs_capacity: int):
+    nodes, quads = fc.mesh_disc(0.01, 0.01 / 8)
+    mesh = fc.combine_meshes([(nodes, quads), (nodes + [0.0102, 0.002], quads)])
+    sim = fc.Simulation(mesh)
+    sim.min_pairs_capacity = min_pairs_capacity
+    sim._pairs_capacity = 0
+    sim._pair_count[0] = 0
+    sim._allocate_pairs(min_pairs_capacity)
+    right = mesh.node_body() == 1
+    sim.velocity[~right, 0] = 2.0
+    sim.velocity[right, 0] = -2.0
+    sim.run(4000)
+    return sim
+
+
+def test_growing_the_pair_list_mid_run_changes_nothing():
+    reference = _colliding_discs(min_pairs_capacity=1024)
+    grown = _colliding_discs(min_pairs_capacity=1)
+    # No CIE ever fails here, so only the driver's overflow report can have grown the arrays.
+    assert grown._pairs_capacity > 1
+    right = reference.mesh.node_body() == 1
+    assert reference.velocity[~right, 0].mean() < -1.0  # the discs collided and bounced back
+    assert reference.velocity[right, 0].mean() > 1.0
+    assert grown.step == reference.step == 4000
+    assert np.array_equal(grown.position, reference.position)
+    assert np.array_equal(grown.velocity, reference.velocity)
+
+
+def _crushed_disc():
+    nodes, quads = fc.mesh_disc(0.015, 0.015 / 8)
+    mesh = fc.insert_cohesive_elements(fc.make_mesh(nodes, quads))
+    sim = fc.Simulation(mesh)
+    y = mesh.reference_position[:, 1]
+    sim.add_wall((0.0, y.max()), (0.0, -1.0), velocity=(0.0, -0.5), friction=0.5)
+    sim.add_wall((0.0, y.min()), (0.0, 1.0), friction=0.5)
+    sim.run(6000)
+    return sim
+
+
+def test_failure_steps_lie_within_the_run_and_time_counts_steps():
+    sim = _crushed_disc()
+    assert sim.step == 6000 and sim.time == sim.step * sim.dt
+    failed_steps = sim.cie_state.cie_failure_step[sim.cie_failed]
+    assert failed_steps.size > 0
+    assert np.all((failed_steps >= 1) & (failed_steps <= sim.step))
+    # faces of failed CIEs are contact surfaces
+    assert np.all(sim.seg_active[sim.mesh.cie_edges[sim.cie_failed].ravel()] == 1)
