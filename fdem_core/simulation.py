@@ -332,7 +332,9 @@ class Simulation:
         target_force : float
             Normal force the wall should carry (N/m), compressive positive.
         gain : float
-            m/s per N/m; stable when ``gain * k_sample * dt`` is well below 1.
+            m/s per N/m; stable when ``gain * k_sample * dt`` is well below 1 and ``gain * c``
+            well below 1, with ``c`` the summed contact dashpot coefficient of the wall's
+            contacts (a stiff servo otherwise rings against the dashpot every other step).
         max_speed : float
             Bound on the servo speed (m/s).
         """
@@ -522,8 +524,9 @@ class Simulation:
                 skip_first_move = False
                 continue
             if status == _solver.STATUS_NOT_FINITE:
-                raise SimulationError(f"non-finite wall forces at step {self.step}: the run "
-                                      "became unstable (time step, penalties or loading rate)")
+                raise SimulationError(f"non-finite positions or wall forces at step {self.step}: "
+                                      "the run became unstable (time step, penalties or loading "
+                                      "rate)")
             skip_first_move = False
         if not np.all(np.isfinite(self.position)):
             bad = int(np.flatnonzero(~np.isfinite(self.position).all(axis=1))[0])
