@@ -380,7 +380,8 @@ def _wall_contact(i, dt, position, velocity, mass, contact_nodes, node_tributary
         ny = wall_normal[w, 1]
         tx = -ny
         ty = nx
-        gap = (position[node, 0] - wall_point[w, 0]) * nx + (position[node, 1] - wall_point[w, 1]) * ny
+        gap = ((position[node, 0] - wall_point[w, 0]) * nx
+               + (position[node, 1] - wall_point[w, 1]) * ny)
         wall_node_force[i, w, 0] = 0.0
         wall_node_force[i, w, 1] = 0.0
         wall_node_energy[i, w] = 0.0

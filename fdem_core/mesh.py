@@ -163,7 +163,7 @@ def element_edges(element_nodes: np.ndarray) -> np.ndarray:
 
 
 def insert_cohesive_elements(mesh: Mesh) -> Mesh:
-    """Return the breakable twin of ``mesh``: own nodes per element and a CIE on every internal edge.
+    """The breakable twin of ``mesh``: own nodes per element, a CIE on every internal edge.
 
     An internal edge is one shared by two elements of the same body. Edges between different
     bodies (which share no nodes) are not internal. Node coordinates are copied exactly, so the

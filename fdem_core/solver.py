@@ -49,7 +49,7 @@ def _transfer_history(old_node, old_seg, old_ft, n_old, new_node, new_seg, new_f
 
 
 @njit(parallel=True, cache=True)
-def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild,
+def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild, first_is_new,
              position, velocity, velocity_previous, mass, fixed, prescribed_velocity,
              fixed_nodes, applied_force, has_applied_force, reaction_previous,
              node_elem_ptr, node_elem_entry, node_cie_ptr, node_cie_entry,
@@ -84,8 +84,13 @@ def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild,
     -------
     status : int
         ``STATUS_DONE``, ``STATUS_GROW_PAIRS`` (the pair arrays are too small: grow them and call
-        again with ``skip_first_move=True`` and ``force_rebuild=True``), ``STATUS_SURFACES_CHANGED`` (a CIE failed or was
-        released: refresh the contact surfaces and call again) or ``STATUS_NOT_FINITE``.
+        again with ``skip_first_move=True`` and ``force_rebuild=True``),
+        ``STATUS_SURFACES_CHANGED`` (a CIE failed or was released: refresh the contact surfaces
+        and call again) or ``STATUS_NOT_FINITE``.
+        ``first_is_new`` says whether the first iteration is a new step, whose external work
+        counts: true except for the evaluation of the current configuration (start of a run,
+        ``Simulation.evaluate``); a step redone after growing the pair arrays is new although
+        its move was already done (``skip_first_move``).
     steps_done : int
         Completed steps (forces and velocity update done).
     needed : int
@@ -118,6 +123,11 @@ def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild,
                     rebuild = True
                     break
         if rebuild and n_contact > 0:
+            # A blown-up state would send the cell binning out of bounds: stop here instead.
+            for i in range(n_contact):
+                node = contact_nodes[i]
+                if not (np.isfinite(position[node, 0]) and np.isfinite(position[node, 1])):
+                    return STATUS_NOT_FINITE, k, 0
             capacity = pair_node.shape[0]
             new_node = np.empty(capacity, dtype=np.int64)
             new_seg = np.empty(capacity, dtype=np.int64)
@@ -223,7 +233,7 @@ def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild,
                     contact_force[node, d] += wall_node_force[i, w, d]
                     wall_force[w, d] -= wall_node_force[i, w, d]
         # 5. External work (trapezoidal in time): walls push with -wall_force.
-        if not (k == 0 and skip_first_move):
+        if k > 0 or first_is_new:
             for w in range(n_walls):
                 dw = 0.0
                 for d in range(2):
@@ -258,7 +268,7 @@ def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild,
                 if fixed[i, d]:
                     force = applied_force[i, d] + contact_force[i, d] - internal_force[i, d]
                     reaction = mass[i] * (velocity[i, d] - velocity_previous[i, d]) / dt - force
-                    if not (k == 0 and skip_first_move):
+                    if k > 0 or first_is_new:
                         work_accumulator[1] += 0.5 * (reaction + reaction_previous[i, d]) \
                             * dt * velocity_previous[i, d]
                     reaction_previous[i, d] = reaction
