@@ -233,9 +233,39 @@ def _inside_element(x, y, element, element_nodes, position):
 
 
 @njit(cache=True)
+def _facing(p, position, pair_seg, seg_nodes, normal_x, normal_y):
+    """Cosine between the outward normal of pair ``p``'s segment and the slave's normal."""
+    s = pair_seg[p]
+    a = seg_nodes[s, 0]
+    b = seg_nodes[s, 1]
+    ex = position[b, 0] - position[a, 0]
+    ey = position[b, 1] - position[a, 1]
+    length = np.sqrt(ex * ex + ey * ey)
+    return (ey * normal_x - ex * normal_y) / length
+
+
+@njit(cache=True)
+def _node_normal(i, position, node_seg_ptr, node_seg, seg_nodes):
+    """Outward normal of contact node ``i``: sum of its active segments' outward normals."""
+    sx = 0.0
+    sy = 0.0
+    for q in range(node_seg_ptr[i], node_seg_ptr[i + 1]):
+        s = node_seg[q]
+        a = seg_nodes[s, 0]
+        b = seg_nodes[s, 1]
+        # (ey, -ex) is the outward normal times the length: longer faces weigh more
+        sx += position[b, 1] - position[a, 1]
+        sy -= position[b, 0] - position[a, 0]
+    norm = np.sqrt(sx * sx + sy * sy)
+    if norm == 0.0:
+        return 0.0, 0.0
+    return sx / norm, sy / norm
+
+
+@njit(cache=True)
 def _segment_contact(i, dt, position, velocity, mass, contact_nodes, node_tributary, node_size,
-                     node_body, pair_start, pair_seg, seg_nodes, seg_element, element_nodes,
-                     seg_body,
+                     node_body, node_seg_ptr, node_seg, pair_start, pair_seg, seg_nodes,
+                     seg_element, element_nodes, seg_body,
                      seg_size, normal_penalty, tangential_penalty, friction, damping_ratio,
                      pair_ft_old, pair_ft_new, pair_force, pair_xi, pair_gap, pair_state,
                      pair_energy, pair_dissipation):
@@ -246,9 +276,13 @@ def _segment_contact(i, dt, position, velocity, mass, contact_nodes, node_tribut
     ``pair_xi``, ``pair_gap``, the new tangential force ``pair_ft_new`` (N/m, along the master
     tangent), ``pair_energy`` (stored, J/m) and ``pair_dissipation`` (friction and dashpot energy
     dissipated this step, J/m, split as [friction, damping] in columns 0 and 1).
-    Only one segment per (slave node, master body) is active: the one penetrated least deeply;
-    for contacts inside one body (fragments) the selection is per master element.
+    Only one segment per (slave node, master body) is active; for contacts inside one body
+    (fragments) the selection is per master element. Of the segments the node has entered, the
+    one facing the node's own outward normal most squarely is chosen (ties: the one penetrated
+    least deeply): near a corner of the master, depth alone would pick a side face the node
+    barely entered and flip between faces from step to step.
     """
+    normal_x, normal_y = _node_normal(i, position, node_seg_ptr, node_seg, seg_nodes)
     node = contact_nodes[i]
     xs = position[node, 0]
     ys = position[node, 1]
@@ -298,6 +332,7 @@ def _segment_contact(i, dt, position, velocity, mass, contact_nodes, node_tribut
             continue
         ft_history = 0.0
         chosen = -1
+        best_facing = 2.0
         for q in range(p, stop):
             sq = pair_seg[q]
             gq = seg_body[sq] if seg_body[sq] != node_body[node] else -1 - seg_element[sq]
@@ -305,8 +340,11 @@ def _segment_contact(i, dt, position, velocity, mass, contact_nodes, node_tribut
                 continue
             ft_history += pair_ft_old[q]
             if pair_state[q] == 1:
-                if chosen < 0 or pair_gap[q] > pair_gap[chosen]:
+                facing = _facing(q, position, pair_seg, seg_nodes, normal_x, normal_y)
+                if (chosen < 0 or facing < best_facing - 1e-9
+                        or (facing <= best_facing + 1e-9 and pair_gap[q] > pair_gap[chosen])):
                     chosen = q
+                    best_facing = facing
         for q in range(p, stop):
             sq = pair_seg[q]
             gq = seg_body[sq] if seg_body[sq] != node_body[node] else -1 - seg_element[sq]

@@ -219,6 +219,15 @@ class Simulation:
                                                         self.seg_nodes, self.seg_active, n)
         self._contact_nodes = np.flatnonzero(self.node_tributary > 0).astype(np.int64)
         k = len(self._contact_nodes)
+        # Active segments of each contact node (CSR), for the node's outward normal.
+        index = np.full(n, -1, dtype=np.int64)
+        index[self._contact_nodes] = np.arange(k)
+        ends = self.seg_nodes[self.active_segments]
+        owner = index[ends.ravel()]
+        order = np.argsort(owner, kind="stable")
+        self._node_seg = np.repeat(self.active_segments, 2)[order]
+        self._node_seg_ptr = np.zeros(k + 1, dtype=np.int64)
+        np.cumsum(np.bincount(owner, minlength=k), out=self._node_seg_ptr[1:])
         self._verlet_margin = self.solver.verlet_margin * float(self.node_size.min())
         pair_node, pair_seg = build_candidate_pairs(
             self.position, self._contact_nodes, self.seg_nodes, self.seg_element,
@@ -487,7 +496,8 @@ class Simulation:
                 st.cie_elastic_energy, st.cie_damping_power, self._cie_damping_energy,
                 st.cie_force,
                 self._contact_nodes, self.node_tributary, self.node_size, self.node_body,
-                self.mesh.node_origin, self._node_element, self._edge_cie,
+                self.mesh.node_origin, self._node_element, self._node_seg_ptr, self._node_seg,
+                self._edge_cie,
                 self.mesh.cie_elements, self.seg_nodes, self.seg_element, self.seg_body,
                 self.seg_size, self.active_segments,
                 self.contact.normal_penalty_factor * E,

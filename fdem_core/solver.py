@@ -67,6 +67,7 @@ def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild, first_is_n
              cie_fracture_energy, cie_friction_energy, cie_elastic_energy, cie_damping_power,
              cie_damping_energy, cie_force,
              contact_nodes, node_tributary, node_size, node_body, node_origin, node_element,
+             node_seg_ptr, node_seg,
              edge_cie, cie_elements,
              seg_nodes, seg_element, seg_body, seg_size, active_segments,
              normal_penalty, tangential_penalty, friction, contact_damping, verlet_margin,
@@ -190,7 +191,8 @@ def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild, first_is_n
         # 4. Contact forces.
         for i in prange(n_contact):
             _segment_contact(i, dt, position, velocity, mass, contact_nodes, node_tributary,
-                             node_size, node_body, pair_start, pair_seg, seg_nodes,
+                             node_size, node_body, node_seg_ptr, node_seg, pair_start,
+                             pair_seg, seg_nodes,
                              seg_element, element_nodes, seg_body, seg_size, normal_penalty,
                              tangential_penalty, friction, contact_damping, pair_ft_old,
                              pair_ft_new, pair_force, pair_xi, pair_gap, pair_state,

@@ -381,21 +381,29 @@ def test_block_on_block_penetration():
     assert abs(energy["energy_balance_error"]) < 1e-3 * energy["external_work"]
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "node-to-segment corner ambiguity: a node facing a corner of the other body (here the lower "
-    "block's node under the upper block's corner) picks the side face it barely penetrates, "
-    "gets a spurious horizontal force and chatters between faces; the contact pumps energy "
-    "(the balance error grows steadily, beyond the external work) and the stack never settles"))
 def test_block_on_block_coincident_corners_settle():
+    """A node facing a corner of the other body (the lower block's node under the upper block's
+    corner) must not chatter between the corner's faces and pump energy: the face it enters that
+    faces its own outward normal carries the contact. What remains is the one-time loss of
+    node-to-segment contact at a segment's end while the load comes on (about 2 % of the work
+    here, on a mesh of 10 elements across): it must not grow once the stack has settled."""
     h = 0.001
     N = 2.0e4
     sim, rows = stacked_blocks(h, friction=0.0, coincident_corners=True)
     top = rows["top"]
     sim.applied_force[top, 1] = -N * edge_load(top, rows["upper_width"], h)
-    sim.run(20000)
+    sim.run(10000)
+    settled_error = sim.energy()["energy_balance_error"]
+    sim.run(10000)
     energy = sim.energy()
-    assert abs(energy["energy_balance_error"]) < 0.01 * energy["external_work"]
     assert energy["kinetic_energy"] < 1e-6 * energy["external_work"]
+    assert abs(energy["energy_balance_error"]) < 0.03 * energy["external_work"]
+    assert abs(energy["energy_balance_error"] - settled_error) < 1e-3 * energy["external_work"]
+    contacts = sim.contacts()
+    between = contacts["body_b"] >= 0
+    # frictionless and symmetric: no net sideways force between the blocks
+    sideways = np.sum(contacts["normal_force"][between] * contacts["nx"][between])
+    assert abs(sideways) < 1e-3 * N
 
 
 def shrink_pair_arrays(sim):

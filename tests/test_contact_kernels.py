@@ -93,6 +93,22 @@ def test_segment_contact_matches_reference():
         size = np.full(5, 1e-3)
         contact_nodes = np.array([4], dtype=np.int64)
         pair_start = np.array([0, 4], dtype=np.int64)
+        # the slave's own surface: two edges to neighbours 5 and 6 give its outward normal
+        direction = rng.uniform(0, 2 * np.pi)
+        outward = np.array([np.cos(direction), np.sin(direction)])
+        along = np.array([-outward[1], outward[0]])
+        position = np.vstack([position, slave - 1e-3 * along, slave + 1e-3 * along])
+        velocity = np.vstack([velocity, np.zeros((2, 2))])
+        mass = np.append(mass, [1e-3, 1e-3])
+        node_body = np.append(node_body, [1, 1])
+        tributary = np.append(tributary, [1e-3, 1e-3])
+        size = np.append(size, [1e-3, 1e-3])
+        seg_nodes = np.vstack([seg_nodes, [[5, 4], [4, 6]]])  # counter-clockwise: outward
+        seg_element = np.append(seg_element, [1, 1])
+        seg_body = np.append(seg_body, [1, 1])
+        seg_size = np.append(seg_size, [1e-3, 1e-3])
+        node_seg_ptr = np.array([0, 2], dtype=np.int64)
+        node_seg = np.array([4, 5], dtype=np.int64)
         pair_seg = np.arange(4, dtype=np.int64)
         ft_old = np.zeros(4)
         ft_old[rng.integers(4)] = rng.normal(0, 2.0)  # history of the group, on any pair
@@ -104,12 +120,13 @@ def test_segment_contact_matches_reference():
         energy = np.zeros(4)
         dissipation = np.zeros((4, 2))
         _segment_contact(0, DT, position, velocity, mass, contact_nodes, tributary, size,
-                         node_body, pair_start, pair_seg, seg_nodes, seg_element,
+                         node_body, node_seg_ptr, node_seg, pair_start, pair_seg, seg_nodes,
+                         seg_element,
                          element_nodes, seg_body, seg_size, KN, KT, MU, ZETA, ft_old, ft_new,
                          force, xi, gap, state, energy, dissipation)
         # reference: inside the quad? then the least deeply penetrated edge carries the contact
         gaps, xis, tangents = [], [], []
-        for a, b in seg_nodes:
+        for a, b in seg_nodes[:4]:
             t = (position[b] - position[a]) / np.linalg.norm(position[b] - position[a])
             r = slave - position[a]
             gaps.append(r @ np.array([t[1], -t[0]]))
@@ -121,7 +138,10 @@ def test_segment_contact_matches_reference():
         if not eligible.any():
             assert not state.any() and np.all(force == 0)
             continue
-        chosen = int(np.argmax(np.where(eligible, gaps, -np.inf)))
+        # the entered face most squarely opposed to the slave's outward normal (ties: shallowest)
+        facing = np.array([np.array([t[1], -t[0]]) @ outward for t in tangents])
+        order = sorted(np.flatnonzero(eligible), key=lambda k: (round(facing[k], 9), -gaps[k]))
+        chosen = int(order[0])
         assert state.tolist() == [int(k == chosen) for k in range(4)]
         a, b = seg_nodes[chosen]
         t = tangents[chosen]
