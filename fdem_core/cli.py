@@ -8,24 +8,11 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
-import tempfile
+
+from .files import write_text_atomically
 
 __all__ = ["main"]
-
-
-def _write_atomically(path: str, text: str) -> None:
-    folder = os.path.dirname(os.path.abspath(path))
-    os.makedirs(folder, exist_ok=True)
-    handle, temporary = tempfile.mkstemp(dir=folder, prefix=".tmp-", suffix=os.path.basename(path))
-    try:
-        with os.fdopen(handle, "w") as stream:
-            stream.write(text)
-        os.replace(temporary, path)
-    except BaseException:
-        os.unlink(temporary)
-        raise
 
 
 def _config(args):
@@ -41,7 +28,7 @@ def _demo(args) -> int:
     if args.out:
         plain = {key: (value.tolist() if hasattr(value, "tolist") else value)
                  for key, value in result.items()}
-        _write_atomically(args.out, json.dumps(plain, indent=1))
+        write_text_atomically(args.out, json.dumps(plain, indent=1))
     return 0
 
 
@@ -50,7 +37,7 @@ def _bench(args) -> int:
 
     results = bench_main(n_quads=args.quads, steps=args.steps)
     if args.out:
-        _write_atomically(args.out, json.dumps(results, indent=1))
+        write_text_atomically(args.out, json.dumps(results, indent=1))
     return 0
 
 
