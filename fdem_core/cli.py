@@ -41,6 +41,40 @@ def _bench(args) -> int:
     return 0
 
 
+def _assemble(args) -> int:
+    from .assembly_io import write_assembly
+    from .assembly_pipeline import assemble
+
+    config = _config(args)
+    loose = assemble(config, replicate=args.replicate, printer=print)
+    write_assembly(args.out, loose, config, command=sys.argv)
+    print(f"wrote {args.out}")
+    return 0
+
+
+def _compact(args) -> int:
+    from .assembly_io import read_assembly, write_assembly
+    from .assembly_pipeline import compact
+
+    config = _config(args)
+    compacted = compact(read_assembly(args.assembly), config, printer=print)
+    write_assembly(args.out, compacted, config, command=sys.argv)
+    print(f"wrote {args.out}")
+    return 0
+
+
+def _pair(args) -> int:
+    from .assembly_io import read_assembly, write_assembly
+    from .assembly_pipeline import pair
+
+    config = _config(args)
+    breakable, unbreakable = pair(read_assembly(args.assembly))
+    write_assembly(args.out, breakable, config, command=sys.argv)
+    write_assembly(args.out_unbreakable, unbreakable, config, command=sys.argv)
+    print(f"wrote {args.out} ({breakable.mesh.n_cie} CIEs) and {args.out_unbreakable}")
+    return 0
+
+
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="python -m fdem_core",
@@ -51,10 +85,24 @@ def _parser() -> argparse.ArgumentParser:
         sub = commands.add_parser(name, help=help_text, description=help_text)
         sub.add_argument("--config", metavar="FILE", help="YAML configuration (default: the "
                          "package defaults, see fdem_core/config_schema.yaml)")
-        sub.add_argument("--out", metavar="FILE", help="where to write the result (JSON)")
+        sub.add_argument("--out", metavar="FILE", help="where to write the result")
         sub.set_defaults(handler=handler)
         return sub
 
+    assemble = command("assemble", "generate and mesh a loose Voronoi assembly (config "
+                       "section 'assembly'); --out: assembly netCDF", _assemble)
+    assemble.add_argument("--replicate", type=int, default=0,
+                          help="replicate index r, seed = assembly.seed + r (default 0)")
+    compact = command("compact", "compact a loose assembly between four servo walls and "
+                      "unload it to the seating pressure; --out: assembly netCDF", _compact)
+    compact.add_argument("--assembly", metavar="FILE", required=True,
+                         help="loose assembly (from 'assemble')")
+    pair = command("pair", "write the breakable (--out) and unbreakable (--out-unbreakable) "
+                   "twins of a compacted assembly", _pair)
+    pair.add_argument("--assembly", metavar="FILE", required=True,
+                      help="compacted assembly (from 'compact')")
+    pair.add_argument("--out-unbreakable", metavar="FILE", required=True,
+                      help="where to write the unbreakable twin")
     command("demo", "crush one breakable disc between rigid platens (config section "
             "'crushing') and print the force, breakage and energy ledger", _demo)
     bench = command("bench", "print bulk element-steps per second of a breakable disc packing "
@@ -72,6 +120,6 @@ def main(argv=None) -> int:
     args = _parser().parse_args(argv)
     try:
         return args.handler(args)
-    except (ConfigError, FileNotFoundError) as error:
+    except (ConfigError, FileNotFoundError, ValueError, RuntimeError) as error:
         print(f"error: {error}", file=sys.stderr)
         return 2

@@ -319,10 +319,14 @@ properties:
         default: 1
       target_void_ratio:
         description: >-
-          Compaction stops when the void ratio e = (A - A_solid) / A_solid reaches this value
-          (or the compaction pressure is reached, whichever comes first). Unit: 1. Range: > 0.
-          Project default 0.2, chosen empirically; see DESIGN §9.
-        type: number
+          Compaction stops when the void ratio e = (A - A_solid) / A_solid (A the area inside the
+          walls) reaches this value with the assembly carrying load (at least the seating
+          pressure). If the assembly comes to rest under the compaction pressure above it, the
+          inter-particle friction is lowered step by step (the usual DEM technique) until it gets
+          there; null compacts to rest under the compaction pressure. Unit: 1. Range: > 0 and
+          below the loose assembly's void ratio. Project default 0.2, chosen empirically; see
+          DESIGN §9.
+        type: [number, "null"]
         exclusiveMinimum: 0
         default: 0.2
       compaction_pressure:

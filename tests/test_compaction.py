@@ -1,0 +1,59 @@
+"""Compaction between four servo walls: densify under pressure, unload to seating, new reference."""
+
+import numpy as np
+import pytest
+
+import fdem_core as fc
+from fdem_core.compaction import compact_assembly, solid_area, void_ratio
+
+D = 0.01
+
+
+def _discs(gap=0.02):
+    nodes, quads = fc.mesh_disc(D, D / 5)
+    pitch = D * (1 + gap)
+    parts = [(nodes + [(i + 0.5) * pitch, (j + 0.5) * pitch], quads)
+             for i in range(3) for j in range(3)]
+    return fc.combine_meshes(parts), (0.0, 0.0, 3 * pitch, 3 * pitch)
+
+
+def test_compaction_to_pressure_then_seating():
+    mesh, box = _discs()
+    e0 = void_ratio((box[2] - box[0]) * (box[3] - box[1]),
+                    solid_area(mesh.reference_position, mesh.element_nodes))
+    result = compact_assembly(mesh, box, fc.Material(), fc.ContactParameters(friction=0.1),
+                              fc.SolverParameters(), compaction_pressure=2e5,
+                              target_void_ratio=None, seating_pressure=2e3, mean_diameter=D)
+    # unloaded to the seating pressure, at rest
+    assert result.pressure == pytest.approx(2e3, rel=0.05)
+    # denser than the loose packing; the square lattice of discs cannot pass its touching
+    # density (4/pi - 1) by more than the elastic squeeze at 200 kPa
+    assert result.void_ratio < e0
+    assert result.void_ratio == pytest.approx(4 / np.pi - 1, abs=0.01)
+    # the compressed state reached the compaction pressure on the way
+    assert np.max(result.history["pressure"]) > 0.9 * 2e5
+    # the compacted geometry is the new reference: same connectivity, moved nodes, in the box
+    assert np.array_equal(result.mesh.element_nodes, mesh.element_nodes)
+    assert not np.allclose(result.mesh.reference_position, mesh.reference_position)
+    x, y = result.mesh.reference_position.T
+    b = result.box
+    assert x.min() > b[0] - 1e-6 and x.max() < b[2] + 1e-6
+    assert y.min() > b[1] - 1e-6 and y.max() < b[3] + 1e-6
+
+
+def test_compaction_refuses_bad_input():
+    mesh, box = _discs()
+    args = dict(material=fc.Material(), contact=fc.ContactParameters(),
+                solver=fc.SolverParameters(), mean_diameter=D)
+    with pytest.raises(ValueError, match="target_void_ratio"):
+        compact_assembly(mesh, box, compaction_pressure=2e5, target_void_ratio=5.0,
+                         seating_pressure=2e3, **args)
+    with pytest.raises(ValueError, match="target_void_ratio"):
+        compact_assembly(mesh, box, compaction_pressure=2e5, target_void_ratio=-0.1,
+                         seating_pressure=2e3, **args)
+    with pytest.raises(ValueError, match="seating_pressure"):
+        compact_assembly(mesh, box, compaction_pressure=2e5, target_void_ratio=None,
+                         seating_pressure=3e5, **args)
+    with pytest.raises(ValueError, match="inside the box"):
+        compact_assembly(mesh, (0.0, 0.0, 0.01, 0.01), compaction_pressure=2e5,
+                         target_void_ratio=None, seating_pressure=2e3, **args)
