@@ -8,7 +8,6 @@ touches a display or pyplot's global state.
 from __future__ import annotations
 
 import os
-import uuid
 from pathlib import Path
 
 import matplotlib
@@ -18,6 +17,7 @@ from matplotlib.collections import LineCollection, PolyCollection
 from matplotlib.figure import Figure
 from matplotlib.patches import Rectangle
 
+from fdem_core.files import write_atomically
 from fdem_core.assembly_io import (AssemblyData, assembly_from_dataset, pair_assemblies,
                                    particle_areas, read_assembly)
 
@@ -253,18 +253,13 @@ def plot_cie_insertion(breakable_data, particle=None, explode=0.15, ax=None):
 def _save(figure: Figure, path: Path, dpi: int) -> Path:
     """Save through a temporary file renamed when complete; SVGs without a date, reproducible."""
     file_format = path.suffix.lstrip(".").lower()
-    # Created by savefig itself (not mkstemp), so the file gets the usual permissions.
-    temporary = path.with_name(f".{path.name}.{uuid.uuid4().hex[:16]}.tmp")
     metadata = {"Date": None} if file_format == "svg" else None
-    try:
+
+    def save(temporary):
         with matplotlib.rc_context({"svg.hashsalt": "fdem-lab"}):
             figure.savefig(temporary, format=file_format, dpi=dpi, metadata=metadata)
-        os.replace(temporary, path)
-    except BaseException:
-        if os.path.exists(temporary):
-            os.unlink(temporary)
-        raise
-    return path
+
+    return write_atomically(path, save)
 
 
 def write_assembly_figures(assembly_path, out_dir, breakable_path=None,
