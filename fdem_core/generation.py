@@ -178,6 +178,10 @@ class ParticleSet:
 # ------------------------------------------------------------------------------------------------
 # Checking the configuration
 # ------------------------------------------------------------------------------------------------
+# Largest random turn of a particle inside its cell (rad), see _turn_within.
+MAX_TURN = math.radians(20.0)
+
+
 def _fail(key, message):
     raise ConfigError(f"{key}: {message}", [(key, message)])
 
@@ -765,10 +769,30 @@ def generate_particles(config, seed=None, *, lloyd_iterations=0):
         area, centroid = _area_centroid(cleaned)
         factor = min(target / math.sqrt(4.0 * area / math.pi), MAX_CELL_FRACTION)
         particle = centroid + factor * (cleaned - centroid)
+        particle = _turn_within(particle, centroid, cell, rng.uniform(-1.0, 1.0) * MAX_TURN)
         polygons.append(particle)
         diameters[i] = math.sqrt(4.0 * _area_centroid(particle)[0] / math.pi)
     return ParticleSet(polygons=polygons, diameters=diameters, target_diameters=targets,
                        box=box, seed=seed)
+
+
+def _turn_within(polygon, centre, cell, angle):
+    """``polygon`` turned about ``centre`` by ``angle`` (rad), halving the turn until it lies
+    inside the convex ``cell``.
+
+    Shrunk cells keep the orientation of their tessellation and would fit back together into an
+    almost gap-free tiling under compaction; a random turn of each particle breaks that.
+    """
+    edges = np.roll(cell, -1, axis=0) - cell
+    for _ in range(8):
+        c, s = math.cos(angle), math.sin(angle)
+        turned = centre + (polygon - centre) @ np.array([[c, s], [-s, c]])
+        relative = turned[:, None, :] - cell[None, :, :]
+        cross = edges[None, :, 0] * relative[..., 1] - edges[None, :, 1] * relative[..., 0]
+        if np.all(cross >= 0.0):
+            return turned
+        angle *= 0.5
+    return polygon
 
 
 def loose_void_ratio(particles):
