@@ -55,7 +55,7 @@ def disc_packing(n_quads: int, diameter: float = 0.015, elements_per_diameter: i
     return combine_meshes(parts), per_row * pitch, per_row * pitch
 
 
-def benchmark_breakable_packing(n_quads: int = 10_000, steps: int = 2000, warmup: int = 200,
+def benchmark_breakable_packing(n_quads: int = 10_000, steps: int = 2000, warmup: int = 1000,
                                 squeeze_speed: float = 0.5):
     """Time the full breakable step (bulk + CIEs + contact) on a squeezed disc packing.
 
@@ -78,15 +78,16 @@ def benchmark_breakable_packing(n_quads: int = 10_000, steps: int = 2000, warmup
     """
     import numba
 
-    mesh, width, height = disc_packing(n_quads)
+    # Touching discs inside walls on their bounding box, so that contact is active from the start.
+    mesh, _, _ = disc_packing(n_quads, gap=0.0)
     breakable = insert_cohesive_elements(mesh)
     sim = Simulation(breakable, Material())
-    sim.add_wall((0.0, 0.0), (0.0, 1.0))
-    sim.add_wall((0.0, height), (0.0, -1.0), velocity=(0.0, -squeeze_speed))
-    sim.add_wall((0.0, 0.0), (1.0, 0.0))
-    sim.add_wall((width, 0.0), (-1.0, 0.0))
-    # Start with the top wall already touching so that contact is active from the start.
-    sim.wall_point[1, 1] = height - 0.01 * height * 0.02
+    low = breakable.reference_position.min(axis=0)
+    high = breakable.reference_position.max(axis=0)
+    sim.add_wall((0.0, low[1]), (0.0, 1.0))
+    sim.add_wall((0.0, high[1]), (0.0, -1.0), velocity=(0.0, -squeeze_speed))
+    sim.add_wall((low[0], 0.0), (1.0, 0.0))
+    sim.add_wall((high[0], 0.0), (-1.0, 0.0))
     start = time.perf_counter()
     sim.run(1)
     compile_seconds = time.perf_counter() - start
