@@ -233,6 +233,15 @@ def _inside_element(x, y, element, element_nodes, position):
 
 
 @njit(cache=True)
+def _master_group(s, slave_body, seg_body, seg_element):
+    """Selection group of segment ``s`` for a slave of ``slave_body``: the master body, or for
+    contacts inside one body (fragments) the master element (as ``-1 - element``)."""
+    if seg_body[s] != slave_body:
+        return seg_body[s]
+    return -1 - seg_element[s]
+
+
+@njit(cache=True)
 def _facing(p, position, pair_seg, seg_nodes, normal_x, normal_y):
     """Cosine between the outward normal of pair ``p``'s segment and the slave's normal."""
     s = pair_seg[p]
@@ -319,12 +328,12 @@ def _segment_contact(i, dt, position, velocity, mass, contact_nodes, node_tribut
         pair_dissipation[p, 1] = 0.0
     for p in range(start, stop):
         s = pair_seg[p]
-        group = seg_body[s] if seg_body[s] != node_body[node] else -1 - seg_element[s]
+        group = _master_group(s, node_body[node], seg_body, seg_element)
         # Is p the representative of its group (first in order)?
         first = True
         for q in range(start, p):
             sq = pair_seg[q]
-            gq = seg_body[sq] if seg_body[sq] != node_body[node] else -1 - seg_element[sq]
+            gq = _master_group(sq, node_body[node], seg_body, seg_element)
             if gq == group:
                 first = False
                 break
@@ -335,7 +344,7 @@ def _segment_contact(i, dt, position, velocity, mass, contact_nodes, node_tribut
         best_facing = 2.0
         for q in range(p, stop):
             sq = pair_seg[q]
-            gq = seg_body[sq] if seg_body[sq] != node_body[node] else -1 - seg_element[sq]
+            gq = _master_group(sq, node_body[node], seg_body, seg_element)
             if gq != group:
                 continue
             ft_history += pair_ft_old[q]
@@ -347,7 +356,7 @@ def _segment_contact(i, dt, position, velocity, mass, contact_nodes, node_tribut
                     best_facing = facing
         for q in range(p, stop):
             sq = pair_seg[q]
-            gq = seg_body[sq] if seg_body[sq] != node_body[node] else -1 - seg_element[sq]
+            gq = _master_group(sq, node_body[node], seg_body, seg_element)
             if gq == group and q != chosen:
                 pair_state[q] = 0
         # The slave's element size sets the penalty, so a pair keeps its stiffness when the
