@@ -33,7 +33,7 @@ def assemble(config: dict, replicate: int = 0, printer=None) -> AssemblyData:
                          f"{assembly['replicates'] - 1}, got {replicate}")
     seed = assembly["seed"] + replicate
     particles = generate_particles(config, seed=seed,
-                                   lloyd_iterations=assembly.get("lloyd_iterations", 0))
+                                   lloyd_iterations=assembly["lloyd_iterations"])
     mesh, quality = mesh_particles(particles, assembly["elements_per_diameter"])
     attrs = {
         "quality_min_angle": min(q["min_angle_min"] for q in quality),

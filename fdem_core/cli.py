@@ -113,11 +113,18 @@ def _parser() -> argparse.ArgumentParser:
     return parser
 
 
+# Commands whose result is a file: --out is required for them.
+_WRITES_A_FILE = ("assemble", "compact", "pair")
+
+
 def main(argv=None) -> int:
     """Run the command line; returns the exit status."""
     from .config import ConfigError
 
-    args = _parser().parse_args(argv)
+    parser = _parser()
+    args = parser.parse_args(argv)
+    if args.command in _WRITES_A_FILE and not args.out:
+        parser.error(f"{args.command}: --out FILE is required")
     try:
         return args.handler(args)
     except (ConfigError, FileNotFoundError, ValueError, RuntimeError) as error:

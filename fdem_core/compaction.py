@@ -10,10 +10,15 @@ damped and the assembly packs quasi-statically; the tests that follow use their 
    quasi-static and slows down as the void ratio approaches the target.
 2. *Hold*: when the target void ratio is reached (or, without a target, when the walls carry the
    compaction pressure), the walls stop and the assembly relaxes until its kinetic energy is a
-   small fraction of the stored elastic energy.
-3. *Unload* to the seating pressure (servo walls again) and relax; that geometry becomes the
-   stress-free reference configuration of the paired assemblies, so no large contact overlaps are
-   carried into it.
+   small fraction of the stored elastic energy. At a target the particle velocities are first set
+   to zero: a low-friction packing may still flow at the target density, and a particle drifting
+   without contact is not slowed by local damping.
+3. *Unload* to the seating pressure and relax; that geometry becomes the stress-free reference
+   configuration of the paired assemblies, so no large contact overlaps are carried into it. Under
+   a pressure the walls are servo-controlled to the seating pressure; at a target they only back
+   off (a wall carrying more than the seating pressure moves out, the others stay), so the void
+   ratio stays on the target, and a packing that carries less than the seating pressure there
+   keeps the little load it has (reported, not hidden).
 
 Works on an unbreakable :class:`~fdem_core.mesh.Mesh`; CIEs are inserted afterwards.
 """
@@ -36,6 +41,8 @@ __all__ = ["CompactionResult", "compact_assembly", "void_ratio", "solid_area"]
 _PREPARATION_DAMPING = 0.7
 # Densification stops within this much of the target void ratio.
 _VOID_RATIO_TOLERANCE = 1e-3
+# The walls slow down (to a tenth of the quasi-static speed) over this last stretch of void ratio.
+_SLOW_DOWN_VOID_RATIO = 0.01
 # Wall order: bottom, top, left, right (normals point into the sample).
 _NORMALS = np.array([[0.0, 1.0], [0.0, -1.0], [1.0, 0.0], [-1.0, 0.0]])
 
@@ -158,6 +165,16 @@ def compact_assembly(mesh: Mesh, box, material: Material, contact: ContactParame
     # gain keeps gain * k * dt small and rings neither against the contact dashpots.
     gain = 0.01 / (material.youngs_modulus * sim.dt)
     chunk = 200
+    # Elastic energy of the solid under the seating pressure (J/m): the smallest stored energy
+    # against which the kinetic energy is judged.
+    stored_floor = 0.5 * seating_pressure**2 / material.youngs_modulus * solid
+    last_print = [time.perf_counter()]
+
+    def progress(stage, e, pressure):
+        if printer is not None and time.perf_counter() - last_print[0] > 10.0:
+            last_print[0] = time.perf_counter()
+            printer(f"  compaction ({stage}): e = {e:.4f}, p = {pressure:.4g} Pa, step {sim.step}, "
+                    f"{sim.step / (last_print[0] - start):.0f} steps/s")
     history = {"step": [], "time": [], "void_ratio": [], "pressure": [], "kinetic_ratio": []}
 
     def measure():
@@ -167,8 +184,9 @@ def compact_assembly(mesh: Mesh, box, material: Material, contact: ContactParame
         pressure = float(np.mean(forces / lengths))
         e = void_ratio((b[2] - b[0]) * (b[3] - b[1]), solid_area(sim.position, mesh.element_nodes))
         ledger = sim.energy()
-        stored = ledger["strain_energy"] + ledger["contact_energy"]
-        kinetic_ratio = ledger["kinetic_energy"] / stored if stored > 0 else math.inf
+        # The floor keeps "at rest" meaningful for a packing that carries almost no load.
+        stored = max(ledger["strain_energy"] + ledger["contact_energy"], stored_floor)
+        kinetic_ratio = ledger["kinetic_energy"] / stored
         for key, value in zip(history, (sim.step, sim.time, e, pressure, kinetic_ratio)):
             history[key].append(value)
         return b, lengths, pressure, e, kinetic_ratio
@@ -182,19 +200,18 @@ def compact_assembly(mesh: Mesh, box, material: Material, contact: ContactParame
     def relax(limit):
         for _ in range(limit // chunk):
             sim.run(chunk)
-            *_, kinetic_ratio = measure()
+            _, _, pressure, e, kinetic_ratio = measure()
             if kinetic_ratio < 1e-4:
                 return
+            progress("hold", e, pressure)
         raise RuntimeError("the assembly did not come to rest within the step limit")
 
-    last_print = time.perf_counter()
     # 1. Densify.
     while True:
         b, lengths, pressure, e, kinetic_ratio = measure()
-        # The target counts once the assembly carries load: gaps to the walls are void too, so
-        # a loose assembly can pass the target before its particles even touch.
-        if (target_void_ratio is not None and e <= target_void_ratio + _VOID_RATIO_TOLERANCE
-                and pressure >= seating_pressure):
+        if target_void_ratio is not None and e <= target_void_ratio + _VOID_RATIO_TOLERANCE:
+            # At a low friction the assembly may still flow (carry almost no load) at the
+            # target density; it is then held there, not squeezed to a denser jammed state.
             break
         at_pressure = abs(pressure / compaction_pressure - 1.0) < 0.02 and kinetic_ratio < 1e-3
         if at_pressure:
@@ -216,29 +233,57 @@ def compact_assembly(mesh: Mesh, box, material: Material, contact: ContactParame
                         f"friction lowered to {friction:.3g}")
         cap = speed_limit
         if target_void_ratio is not None:
-            # slow down over the last 0.02 of void ratio so the walls stop on the target
-            cap *= min(1.0, max(0.1, (e - target_void_ratio) / 0.02))
+            # slow down over the last stretch of void ratio so the walls stop on the target
+            cap *= min(1.0, max(0.1, (e - target_void_ratio) / _SLOW_DOWN_VOID_RATIO))
         servo(compaction_pressure, cap)
         sim.run(chunk)
         if sim.step > max_steps:
             raise RuntimeError(f"compaction did not finish within {max_steps} steps (e = {e:.4f})")
-        if printer is not None and time.perf_counter() - last_print > 10.0:
-            last_print = time.perf_counter()
-            printer(f"  compaction: e = {e:.4f}, p = {pressure:.4g} Pa, step {sim.step}, "
-                    f"{sim.step / (last_print - start):.0f} steps/s")
+        progress("densify", e, pressure)
     # 2. Hold: stop the walls and let the assembly come to rest.
     for w in range(4):
         sim.set_wall_velocity(w, (0.0, 0.0))
+    if target_void_ratio is not None:
+        # A packing that still flows at the target density has particles drifting without
+        # contact, which local damping cannot stop (it acts on the out-of-balance force); as is
+        # usual at the end of a DEM preparation, their velocities are set to zero and what load
+        # the packing carries settles from rest.
+        sim.velocity[...] = 0.0
+        sim.velocity_previous[...] = 0.0
     relax(max_steps)
     # 3. Unload to the seating pressure and come to rest there.
-    servo(seating_pressure, speed_limit)
-    for _ in range(max_steps // chunk):
-        sim.run(chunk)
-        b, lengths, pressure, e, kinetic_ratio = measure()
-        if abs(pressure / seating_pressure - 1.0) < 0.05 and kinetic_ratio < 1e-3:
-            break
+    if target_void_ratio is None:
         servo(seating_pressure, speed_limit)
+        for _ in range(max_steps // chunk):
+            sim.run(chunk)
+            b, lengths, pressure, e, kinetic_ratio = measure()
+            if abs(pressure / seating_pressure - 1.0) < 0.05 and kinetic_ratio < 1e-3:
+                break
+            progress("unload", e, pressure)
+            servo(seating_pressure, speed_limit)
+    else:
+        # Unload outwards only: a wall that carries more than the seating pressure backs off, a
+        # wall that carries less stays put, so the void ratio stays on the target (a packing
+        # that flows at the target density keeps the little load it has).
+        for _ in range(max_steps // chunk):
+            b, lengths, pressure, e, kinetic_ratio = measure()
+            loaded = [sim.wall_normal_force(w) > 1.05 * seating_pressure * lengths[w]
+                      for w in range(4)]
+            if not any(loaded) and kinetic_ratio < 1e-3:
+                break
+            progress("unload", e, pressure)
+            for w in range(4):
+                if loaded[w]:
+                    sim.set_wall_servo(w, seating_pressure * lengths[w], gain, speed_limit)
+                else:
+                    sim.set_wall_velocity(w, (0.0, 0.0))
+            sim.run(chunk)
     b, lengths, pressure, e, _ = measure()
+    if target_void_ratio is not None and pressure < seating_pressure and printer is not None:
+        printer(f"  compaction: at the target void ratio the packing carries {pressure:.3g} Pa, "
+                f"less than the seating pressure {seating_pressure:g} Pa: it is looser than it "
+                "jams at this friction (consolidation before a test densifies it; a higher "
+                "compaction friction gives a load-bearing packing at this void ratio)")
     reference = Mesh(sim.position.copy(), mesh.element_nodes.copy(), mesh.element_body.copy())
     return CompactionResult(mesh=reference, box=b, void_ratio=e, pressure=pressure,
                             history={k: np.asarray(v) for k, v in history.items()},

@@ -205,8 +205,8 @@ properties:
       lowest biaxial confining pressure, and seating_pressure < compaction_pressure.
     type: object
     additionalProperties: false
-    required: [width, height, n_particles, gradation, elements_per_diameter, seed, replicates,
-               target_void_ratio, compaction_pressure, compaction_friction, seating_pressure]
+    required: [width, height, n_particles, gradation, lloyd_iterations, elements_per_diameter,
+               seed, replicates, target_void_ratio, compaction_pressure, compaction_friction, seating_pressure]
     properties:
       width:
         description: >-
@@ -294,6 +294,15 @@ properties:
               minimum: 0
               maximum: 1
             default: null
+      lloyd_iterations:
+        description: >-
+          Lloyd relaxation sweeps of the Voronoi seed points before the cells are shrunk (each
+          moves every seed to its cell's centroid, making the cells rounder and more even in
+          size; with a gradation it narrows the size spread). Unit: 1. Range: integer >= 0.
+          Project default 0 (cells as the graded seeds give them).
+        type: integer
+        minimum: 0
+        default: 0
       elements_per_diameter:
         description: >-
           Mesh density of the assembly particles: particle equivalent diameter over the target
@@ -320,12 +329,15 @@ properties:
       target_void_ratio:
         description: >-
           Compaction stops when the void ratio e = (A - A_solid) / A_solid (A the area inside the
-          walls) reaches this value with the assembly carrying load (at least the seating
-          pressure). If the assembly comes to rest under the compaction pressure above it, the
-          inter-particle friction is lowered step by step (the usual DEM technique) until it gets
-          there; null compacts to rest under the compaction pressure. Unit: 1. Range: > 0 and
-          below the loose assembly's void ratio. Project default 0.2, chosen empirically; see
-          DESIGN §9.
+          walls) reaches this value; the walls then stand, the particles are brought to rest and
+          walls carrying more than the seating pressure back off. A low-friction packing may
+          still flow at the target (it then carries less than the seating pressure, which the
+          command reports; a higher compaction_friction makes it load-bearing there). If the
+          assembly comes to rest under the compaction pressure above the target, the
+          inter-particle friction is lowered step by step (the usual DEM technique) until it
+          gets there; null compacts to rest under the compaction pressure. Unit: 1. Range: > 0
+          and below the loose assembly's void ratio. Project default 0.2, chosen empirically;
+          see DESIGN §9.
         type: [number, "null"]
         exclusiveMinimum: 0
         default: 0.2

@@ -57,3 +57,25 @@ def test_compaction_refuses_bad_input():
     with pytest.raises(ValueError, match="inside the box"):
         compact_assembly(mesh, (0.0, 0.0, 0.01, 0.01), compaction_pressure=2e5,
                          target_void_ratio=None, seating_pressure=2e3, **args)
+
+
+def test_compaction_to_a_target_void_ratio_stops_on_it():
+    # The touching square lattice has e = 4/pi - 1 = 0.273; a target above it is reached while
+    # the discs still flow, so the walls must stop on it rather than squeeze to the lattice.
+    mesh, box = _discs(gap=0.03)
+    e0 = void_ratio((box[2] - box[0]) * (box[3] - box[1]),
+                    solid_area(mesh.reference_position, mesh.element_nodes))
+    target = 0.30
+    assert e0 > target + 0.02
+    result = compact_assembly(mesh, box, fc.Material(), fc.ContactParameters(friction=0.1),
+                              fc.SolverParameters(), compaction_pressure=2e5,
+                              target_void_ratio=target, seating_pressure=2e3, mean_diameter=D)
+    assert abs(result.void_ratio - target) <= 0.005
+    # the packing is unloaded (never compressed further) and at rest
+    assert result.pressure <= 1.05 * 2e3
+    assert result.history["kinetic_ratio"][-1] < 1e-3
+    # the void ratio is measured on the returned reference geometry and box
+    b = result.box
+    area = (b[2] - b[0]) * (b[3] - b[1])
+    solid = solid_area(result.mesh.reference_position, result.mesh.element_nodes)
+    assert result.void_ratio == pytest.approx(void_ratio(area, solid), rel=1e-12)

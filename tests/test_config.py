@@ -79,7 +79,8 @@ def test_design_section_8_keys_are_all_present():
             "damping_ratio",
         },
         "assembly": {
-            "width", "height", "n_particles", "gradation", "elements_per_diameter", "seed",
+            "width", "height", "n_particles", "gradation", "lloyd_iterations",
+            "elements_per_diameter", "seed",
             "replicates", "target_void_ratio", "compaction_pressure", "compaction_friction",
             "seating_pressure",
         },
