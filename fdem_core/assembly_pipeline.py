@@ -12,6 +12,7 @@ import numpy as np
 
 from .assembly_io import AssemblyData, pair_assemblies
 from .compaction import compact_assembly
+from .config import ConfigError
 from .generation import generate_particles, loose_void_ratio, mesh_particles
 from .parameters import parameters_from_config
 
@@ -64,12 +65,18 @@ def compact(loose: AssemblyData, config: dict, printer=None) -> AssemblyData:
     if loose.kind != "loose":
         raise ValueError(f"compact needs a loose assembly, got a {loose.kind!r} one")
     assembly = config["assembly"]
+    target = assembly["target_void_ratio"]
+    if target is not None and not target < loose.void_ratio:
+        key = "assembly.target_void_ratio"
+        raise ConfigError(f"{key} = {target} is not below the loose assembly's void ratio "
+                          f"{loose.void_ratio:.4f}: allowed is 0 < {key} < {loose.void_ratio:.4f}",
+                          [(key, f"must be in (0, {loose.void_ratio:.4f})")])
     material, _, contact, solver = parameters_from_config(config)
     contact = replace(contact, friction=assembly["compaction_friction"])
     result = compact_assembly(
         loose.mesh, loose.box, material, contact, solver,
         compaction_pressure=assembly["compaction_pressure"],
-        target_void_ratio=assembly.get("target_void_ratio"),
+        target_void_ratio=target,
         seating_pressure=assembly["seating_pressure"],
         mean_diameter=float(np.mean(loose.particle_diameter)), printer=printer)
     if printer is not None:

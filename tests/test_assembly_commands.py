@@ -93,12 +93,19 @@ def test_replicates_are_independent_assemblies(stages):
     (("assemble", "--config", "tiny.yaml", "--replicate", "2", "--out", "x.nc"),
      "replicate must be in 0..assembly.replicates-1 = 1"),
     (("assemble", "--config", "tiny.yaml"), "--out"),
+    (("assemble", "--config", "negative_target.yaml", "--out", "x.nc"),
+     "assembly.target_void_ratio"),
+    (("compact", "--config", "loose_target.yaml", "--assembly", "loose.nc", "--out", "x.nc"),
+     "allowed is 0 < assembly.target_void_ratio < 0.2"),
     (("compact", "--config", "tiny.yaml", "--assembly", "breakable.nc", "--out", "x.nc"),
      "needs a loose assembly"),
     (("pair", "--config", "tiny.yaml", "--assembly", "loose.nc", "--out", "x.nc",
       "--out-unbreakable", "y.nc"), "needs a compacted assembly"),
 ])
 def test_bad_stage_input_fails_clearly_and_writes_nothing(stages, args, message):
+    for name, target in (("negative_target.yaml", -0.1), ("loose_target.yaml", 0.5)):
+        config = {"assembly": {**TINY["assembly"], "target_void_ratio": target}}
+        (stages / name).write_text(yaml.safe_dump(config))
     done = run("fdem_core", *args, cwd=stages)
     assert done.returncode != 0
     assert message in done.stderr
