@@ -75,6 +75,14 @@ def _pair(args) -> int:
     return 0
 
 
+def _biaxial(args) -> int:
+    from .biaxial import run_biaxial
+
+    config = _config(args)
+    run_biaxial(args.assembly, args.confining_pressure, config, args.out, command=sys.argv)
+    return 0
+
+
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="python -m fdem_core",
@@ -103,6 +111,13 @@ def _parser() -> argparse.ArgumentParser:
                       help="compacted assembly (from 'compact')")
     pair.add_argument("--out-unbreakable", metavar="FILE", required=True,
                       help="where to write the unbreakable twin")
+    biaxial = command("biaxial", "consolidate an assembly to the confining pressure and shear "
+                      "it between rigid platens (config sections 'biaxial', 'solver'); --out: "
+                      "run netCDF, resumed from its checkpoint if one exists", _biaxial)
+    biaxial.add_argument("--assembly", metavar="FILE", required=True,
+                         help="breakable or unbreakable assembly (from 'pair')")
+    biaxial.add_argument("--confining-pressure", metavar="PA", type=float, required=True,
+                         help="confining pressure sigma_3 (Pa)")
     command("demo", "crush one breakable disc between rigid platens (config section "
             "'crushing') and print the force, breakage and energy ledger", _demo)
     bench = command("bench", "print bulk element-steps per second of a breakable disc packing "
@@ -114,7 +129,7 @@ def _parser() -> argparse.ArgumentParser:
 
 
 # Commands whose result is a file: --out is required for them.
-_WRITES_A_FILE = ("assemble", "compact", "pair")
+_WRITES_A_FILE = ("assemble", "compact", "pair", "biaxial")
 
 
 def main(argv=None) -> int:

@@ -392,12 +392,13 @@ properties:
         default: [5.0e+5, 1.0e+6, 2.0e+6]
       final_axial_strain:
         description: >-
-          Axial strain (H0 - H) / H0 at which shearing stops. Unit: 1. Range: 0 < value < 1.
-          Project default 0.15 (past peak, into the residual state), chosen empirically; see
-          DESIGN §9.
+          Axial strain (H0 - H) / H0 at which shearing stops. Unit: 1. Range: 0 < value <= 0.5
+          (beyond half the height the sample is a thin layer between the platens, no longer a
+          biaxial test). Project default 0.15 (past peak, into the residual state), chosen
+          empirically; see DESIGN §9.
         type: number
         exclusiveMinimum: 0
-        exclusiveMaximum: 1
+        maximum: 0.5
         default: 0.15
       inertial_number:
         description: >-

@@ -339,7 +339,10 @@ class Simulation:
         Parameters
         ----------
         target_force : float
-            Normal force the wall should carry (N/m), compressive positive.
+            Normal force the wall should carry (N/m), compressive positive. A negative value
+            is allowed: the wall then backs off at ``gain * |target_force|`` even when it carries
+            nothing, which is how an integral (feed-forward) term is added to this proportional
+            law (see :mod:`fdem_core.biaxial`).
         gain : float
             m/s per N/m; stable when ``gain * k_sample * dt`` is well below 1 and ``gain * c``
             well below 1, with ``c`` the summed contact dashpot coefficient of the wall's
@@ -347,11 +350,39 @@ class Simulation:
         max_speed : float
             Bound on the servo speed (m/s).
         """
-        if target_force < 0 or gain < 0 or max_speed < 0:
-            raise ValueError("target_force, gain and max_speed must be >= 0")
+        if not np.isfinite(target_force) or gain < 0 or max_speed < 0:
+            raise ValueError("target_force must be finite, gain and max_speed >= 0")
         self.wall_mode[wall] = 1
         self.wall_target_force[wall] = target_force
         self.wall_gain[wall] = gain
+        self.wall_max_speed[wall] = max_speed
+
+    def set_wall_pressure(self, wall: int, target_force: float, mass: float, max_speed: float):
+        """Load ``wall`` by a constant normal force: a rigid wall of ``mass`` pushed by it.
+
+        The wall's normal speed follows ``mass * dv/dt = target_force - carried`` (carried = the
+        normal force the particles exert on it), so on average the wall carries exactly the
+        target force, however fast the sample deforms: the boundary of a pressure-controlled
+        test. Its inertia shows as fluctuations of the carried force about the target.
+
+        Parameters
+        ----------
+        target_force : float
+            Normal force pushing the wall into the sample (N/m), >= 0.
+        mass : float
+            Wall mass (kg/m), > 0.
+        max_speed : float
+            Bound on the wall's normal speed (m/s), a safeguard.
+        """
+        if not (np.isfinite(target_force) and target_force >= 0 and mass > 0
+                and max_speed >= 0):
+            raise ValueError("target_force must be >= 0, mass > 0 and max_speed >= 0")
+        normal = self.wall_normal[wall]
+        speed = float(self.wall_velocity[wall] @ normal)
+        self.wall_velocity[wall] = speed * normal
+        self.wall_mode[wall] = 2
+        self.wall_target_force[wall] = target_force
+        self.wall_gain[wall] = 1.0 / mass
         self.wall_max_speed[wall] = max_speed
 
     def wall_force(self, wall: int) -> np.ndarray:

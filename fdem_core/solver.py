@@ -283,6 +283,17 @@ def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild, first_is_n
                 speed = min(wall_max_speed[w], max(-wall_max_speed[w], speed))
                 wall_velocity[w, 0] = speed * wall_normal[w, 0]
                 wall_velocity[w, 1] = speed * wall_normal[w, 1]
+            elif wall_mode[w] == 2:
+                # A rigid wall of mass 1 / wall_gain pushed by the target force: its normal
+                # speed integrates the force imbalance (symplectic Euler, like the nodes).
+                carried = -(wall_force[w, 0] * wall_normal[w, 0]
+                            + wall_force[w, 1] * wall_normal[w, 1])
+                speed = (wall_velocity[w, 0] * wall_normal[w, 0]
+                         + wall_velocity[w, 1] * wall_normal[w, 1])
+                speed += dt * wall_gain[w] * (wall_target_force[w] - carried)
+                speed = min(wall_max_speed[w], max(-wall_max_speed[w], speed))
+                wall_velocity[w, 0] = speed * wall_normal[w, 0]
+                wall_velocity[w, 1] = speed * wall_normal[w, 1]
         # Health and topology.
         finite = True
         for w in range(n_walls):

@@ -1,0 +1,526 @@
+"""The biaxial (plane-strain) test of one assembly at one confining pressure (DESIGN §1 step 5, §4).
+
+1. *Consolidation*: the four rigid walls are servo-controlled to the confining pressure σ3 (each
+   to σ3 times its current length) until every wall carries σ3 within 1 % with the assembly at
+   rest (kinetic energy below 1e-4 of the stored elastic energy).
+2. *Shear*: the bottom platen stands, the top platen moves down at the constant speed that the
+   inertial number sets, ``I = (strain rate) d50 sqrt(rho / σ3)``, to ``final_axial_strain``,
+   while the lateral walls stay servo-controlled to σ3 times the current height. Strains are
+   measured from the start of shear (H0, A0).
+
+Records every ``solver.record_every`` steps of shear (DESIGN §5 names), snapshots at
+``biaxial.snapshot_axial_strains`` and at the peak deviatoric stress, a checkpoint every
+``solver.checkpoint_every`` steps, health checks (non-finite state, energy-balance error, runaway
+kinetic energy) and a progress line. The run file is written only when the run is complete.
+
+Control actions (servo targets, records, snapshots, checkpoints) happen at step numbers that
+depend only on the step count, never on wall-clock time, so a run resumed from a checkpoint
+repeats the uninterrupted run bit for bit.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .assembly_io import AssemblyData, read_assembly
+from .checkpoint import (checkpoint_path, file_digest, fingerprint, read_checkpoint,
+                         write_checkpoint)
+from .compaction import solid_area
+from .config import ConfigError
+from .parameters import parameters_from_config
+from .run_file import Snapshot, run_dataset, take_snapshot, write_run
+from .simulation import Simulation, SimulationError
+
+__all__ = ["BiaxialTest", "RunHealthError", "run_biaxial", "axial_strain_rate"]
+
+# Wall order and inward normals.
+BOTTOM, TOP, LEFT, RIGHT = 0, 1, 2, 3
+_NORMALS = ((0.0, 1.0), (0.0, -1.0), (1.0, 0.0), (-1.0, 0.0))
+# Servo targets are refreshed every this many steps (and at every record).
+_CONTROL_EVERY = 100
+# Cundall's local damping coefficient during consolidation.
+_CONSOLIDATION_DAMPING = 0.7
+# Consolidation is done when every wall is this close to sigma_3 ...
+_CONSOLIDATION_TOLERANCE = 0.01
+# ... with the kinetic energy below this fraction of the stored elastic energy.
+_REST_KINETIC_RATIO = 1e-4
+# Health limits, beyond which the run is stopped: the energy-balance error and the kinetic
+# energy as fractions of the largest external work. (Kinetic over *stored* energy is no runaway
+# test: at E / sigma_3 ~ 1e4 the affine motion of a sample sheared at I = 5e-3 alone carries
+# about as much kinetic energy as the elastic energy stored; it is recorded as
+# kinetic_energy_ratio.)
+_ENERGY_ERROR_LIMIT = 0.05
+_KINETIC_RUNAWAY_FRACTION = 0.5
+# The health checks start after this many records of shear (before that the external work and
+# the stored energy of the shear phase are round-off sized).
+_HEALTH_RECORDS_GRACE = 5
+_RECORD_NAMES = (
+    "step", "time", "axial_strain", "volumetric_strain", "sigma_1", "sigma_3",
+    "deviatoric_stress", "mean_stress", "mobilized_friction_angle", "void_ratio",
+    "coordination_number", "broken_cie", "broken_cie_tensile", "broken_cie_shear",
+    "n_fragments", "external_work", "strain_energy", "cohesive_energy", "contact_energy",
+    "fracture_energy", "friction_energy", "damping_energy", "kinetic_energy",
+    "energy_balance_error", "kinetic_energy_ratio", "unbalanced_force_ratio")
+
+
+class RunHealthError(RuntimeError):
+    """A run stopped because its state became unphysical; the message says where and why."""
+
+
+def axial_strain_rate(inertial_number: float, d50: float, density: float,
+                      confining_pressure: float) -> float:
+    """Axial strain rate (1/s) of inertial number ``I = rate * d50 * sqrt(rho / σ3)``."""
+    return inertial_number / (d50 * math.sqrt(density / confining_pressure))
+
+
+@dataclass
+class BiaxialTest:
+    """The state of one biaxial run: the simulation and the protocol's records and counters.
+
+    Everything a resumed run needs is here (it is what a checkpoint pickles).
+    """
+
+    sim: Simulation
+    assembly: AssemblyData
+    confining_pressure: float
+    final_axial_strain: float
+    strain_rate: float
+    snapshot_strains: list
+    record_every: int
+    checkpoint_every: int
+    gain: float
+    speed_cap: float
+    phase: str = "consolidate"
+    shear_start: int = -1
+    height0: float = 0.0
+    area0: float = 0.0
+    platen_speed: float = 0.0
+    total_steps: int = 0
+    consolidation_steps: int = 0
+    records: dict = field(default_factory=lambda: {name: [] for name in _RECORD_NAMES})
+    snapshots: list = field(default_factory=list)
+    peak: Snapshot | None = None
+    peak_q: float = -math.inf
+    max_external_work: float = 0.0
+    wall_mass: float = 1.0
+    last_record_step: int = 0
+    last_record_speed: list = field(default_factory=lambda: [0.0, 0.0])
+
+    # ---------------------------------------------------------------- geometry and forces
+    def box(self) -> np.ndarray:
+        """``(x_min, y_min, x_max, y_max)`` of the walls (m)."""
+        p = self.sim.wall_point
+        return np.array([p[LEFT, 0], p[BOTTOM, 1], p[RIGHT, 0], p[TOP, 1]])
+
+    def stresses(self):
+        """sigma_1 (platen forces over the width) and sigma_3 (lateral forces over the height)."""
+        b = self.box()
+        width, height = b[2] - b[0], b[3] - b[1]
+        force = [self.sim.wall_normal_force(w) for w in range(4)]
+        sigma_1 = 0.5 * (force[BOTTOM] + force[TOP]) / width
+        sigma_3 = 0.5 * (force[LEFT] + force[RIGHT]) / height
+        return sigma_1, sigma_3, force, width, height
+
+    def _lengths(self):
+        b = self.box()
+        return {BOTTOM: b[2] - b[0], TOP: b[2] - b[0], LEFT: b[3] - b[1], RIGHT: b[3] - b[1]}
+
+    def _servo(self, walls):
+        """Servo-control ``walls`` (proportional law) to sigma_3 times their length."""
+        lengths = self._lengths()
+        for w in walls:
+            self.sim.set_wall_servo(w, self.confining_pressure * lengths[w], self.gain,
+                                    self.speed_cap)
+
+    def _press(self, walls):
+        """Load ``walls`` by sigma_3 times their length as rigid walls of mass ``wall_mass``.
+
+        A proportional servo lags by (needed speed) / gain, and its gain is bounded by the
+        contact stiffness; at the shear rates used the lag would be tens of per cent of sigma_3
+        in a dilating sample. A wall pushed by the confining force itself has no lag: on average
+        it carries exactly that force (the rigid analogue of a pressurised membrane).
+        """
+        lengths = self._lengths()
+        for w in walls:
+            # the speed bound is only a safeguard here
+            self.sim.set_wall_pressure(w, self.confining_pressure * lengths[w], self.wall_mass,
+                                       10.0 * self.speed_cap)
+
+    def _wall_speed(self, w) -> float:
+        return float(self.sim.wall_velocity[w] @ self.sim.wall_normal[w])
+
+    def lateral_force_average(self):
+        """Mean normal force (N/m) on each lateral wall since the previous record.
+
+        For a wall of mass M pushed by F_target, the momentum balance of the explicit update
+        gives ``sum(F_carried dt) = F_target T - M (v_end - v_start)`` over an interval T
+        (exactly, but for the update of F_target with the height every control step): the
+        interval mean of the carried force, without sampling it every step.
+        """
+        sim = self.sim
+        interval = (sim.step - self.last_record_step) * sim.dt
+        out = []
+        for i, w in enumerate((LEFT, RIGHT)):
+            if interval <= 0 or sim.wall_mode[w] != 2:
+                out.append(sim.wall_normal_force(w))
+                continue
+            change = self._wall_speed(w) - self.last_record_speed[i]
+            out.append(float(sim.wall_target_force[w]) - self.wall_mass * change / interval)
+        return out
+
+    def kinetic_ratio(self) -> float:
+        ledger = self.sim.energy()
+        stored = ledger["strain_energy"] + ledger["cohesive_energy"] + ledger["contact_energy"]
+        return ledger["kinetic_energy"] / stored if stored > 0 else math.inf
+
+    # ---------------------------------------------------------------- phases
+    def consolidate(self, max_steps: int, report=None):
+        """Servo all four walls to sigma_3 until the assembly is at rest under it."""
+        # Preparation, as in compaction: Cundall's local damping brings the particles to rest
+        # under sigma_3 (stiffness-proportional damping leaves rigid rattling undamped); the
+        # shear runs with the configured damping. Its dissipation is in the ledger either way.
+        self.sim.local_damping = _CONSOLIDATION_DAMPING
+        while self.phase == "consolidate":
+            self._servo((BOTTOM, TOP, LEFT, RIGHT))
+            self.sim.run(_CONTROL_EVERY)
+            _, _, force, width, height = self.stresses()
+            lengths = (width, width, height, height)
+            errors = [abs(f / (self.confining_pressure * length) - 1.0)
+                      for f, length in zip(force, lengths)]
+            if max(errors) < _CONSOLIDATION_TOLERANCE and self.kinetic_ratio() < \
+                    _REST_KINETIC_RATIO:
+                self._start_shear()
+                return
+            if self.sim.step > max_steps:
+                raise RuntimeError(f"consolidation to {self.confining_pressure:g} Pa did not "
+                                   f"settle within {max_steps} steps (largest wall error "
+                                   f"{100 * max(errors):.1f} %)")
+            if report is not None:
+                report(f"consolidating: wall stress error {100 * max(errors):.1f} %, "
+                       f"step {self.sim.step}")
+
+    def _start_shear(self):
+        sim = self.sim
+        sim.local_damping = (sim.solver.damping_coefficient
+                             if sim.solver.damping_kind == "local" else 0.0)
+        b = self.box()
+        self.consolidation_steps = self.sim.step
+        self.shear_start = self.sim.step
+        self.height0 = b[3] - b[1]
+        self.area0 = self.height0 * (b[2] - b[0])
+        self.platen_speed = self.strain_rate * self.height0
+        self.total_steps = int(math.ceil(self.final_axial_strain * self.height0
+                                         / (self.platen_speed * self.sim.dt)))
+        self.sim.set_wall_velocity(BOTTOM, (0.0, 0.0))
+        self.sim.set_wall_velocity(TOP, (0.0, -self.platen_speed))
+        self._press((LEFT, RIGHT))
+        self.last_record_step = sim.step
+        self.phase = "shear"
+        self._record()
+        self._snapshots_due(0)
+
+    def shear_step_of_strain(self, strain: float) -> int:
+        """Shear step at which the platen has closed ``strain * H0``."""
+        return int(round(strain * self.height0 / (self.platen_speed * self.sim.dt)))
+
+    def next_event(self, k: int) -> int:
+        """The next shear step after ``k`` at which the protocol acts."""
+        candidates = [self.total_steps, (k // _CONTROL_EVERY + 1) * _CONTROL_EVERY,
+                      (k // self.record_every + 1) * self.record_every]
+        if self.checkpoint_every:
+            candidates.append((k // self.checkpoint_every + 1) * self.checkpoint_every)
+        candidates += [s for s in map(self.shear_step_of_strain, self.snapshot_strains) if s > k]
+        return min(c for c in candidates if c > k)
+
+    def shear_step(self) -> int:
+        return self.sim.step - self.shear_start
+
+    def advance(self):
+        """Run to the next event and act on it; returns what happened at it."""
+        k = self.shear_step()
+        target = self.next_event(k)
+        self.sim.run(target - k)
+        done = {"record": target % self.record_every == 0 or target == self.total_steps,
+                "checkpoint": bool(self.checkpoint_every) and target % self.checkpoint_every == 0,
+                "finished": target >= self.total_steps}
+        self._press((LEFT, RIGHT))
+        if done["record"]:
+            self._record()
+        self._snapshots_due(target)
+        return done
+
+    # ---------------------------------------------------------------- measurements
+    def _snapshots_due(self, k):
+        strain = k * self.platen_speed * self.sim.dt / self.height0
+        for s in self.snapshot_strains:
+            if self.shear_step_of_strain(s) == k:
+                self.snapshots.append(take_snapshot(self.sim, strain))
+
+    def _record(self):
+        sim = self.sim
+        sigma_1, _, _, width, height = self.stresses()
+        # sigma_3: the exact mean over the record interval of the lateral walls' forces (the
+        # instantaneous force of a wall rattled by a few particles is noisy).
+        sigma_3 = 0.5 * sum(self.lateral_force_average()) / height
+        self.last_record_step = sim.step
+        self.last_record_speed = [self._wall_speed(LEFT), self._wall_speed(RIGHT)]
+        area = width * height
+        solid = solid_area(sim.position, sim.mesh.element_nodes)
+        ledger = sim.energy()
+        stored = ledger["strain_energy"] + ledger["cohesive_energy"] + ledger["contact_energy"]
+        contacts = sim.contacts()
+        particle_pairs = (contacts["body_b"] >= 0) & (contacts["body_a"] != contacts["body_b"])
+        pairs = np.unique(np.sort(np.stack([contacts["body_a"][particle_pairs],
+                                            contacts["body_b"][particle_pairs]], axis=1),
+                                  axis=1), axis=0)
+        n_particles = self.assembly.n_particles
+        free = ~sim.fixed.any(axis=1)
+        unbalanced = np.linalg.norm(sim.mass[free, None] * (sim.velocity[free]
+                                                            - sim.velocity_previous[free]),
+                                    axis=1) / sim.dt
+        mean_contact = float(np.mean(np.abs(contacts["normal_force"]))) if len(
+            contacts["normal_force"]) else 0.0
+        modes = sim.cie_failure_mode[sim.cie_failed] if sim.mesh.n_cie else np.zeros(0)
+        q = sigma_1 - sigma_3
+        values = {
+            "step": sim.step, "time": sim.time,
+            "axial_strain": (self.height0 - height) / self.height0,
+            "volumetric_strain": (self.area0 - area) / self.area0,
+            "sigma_1": sigma_1, "sigma_3": sigma_3, "deviatoric_stress": q,
+            "mean_stress": 0.5 * (sigma_1 + sigma_3),
+            "mobilized_friction_angle": math.degrees(math.asin(
+                max(-1.0, min(1.0, q / (sigma_1 + sigma_3))))) if sigma_1 + sigma_3 > 0
+            else 0.0,
+            "void_ratio": (area - solid) / solid,
+            "coordination_number": 2.0 * len(pairs) / n_particles,
+            "broken_cie": int(len(modes)), "broken_cie_tensile": int(np.sum(modes == 1)),
+            "broken_cie_shear": int(np.sum(modes == 2)),
+            "n_fragments": int(sim.fragment_id().max() + 1),
+            "kinetic_energy_ratio": ledger["kinetic_energy"] / stored if stored > 0 else 0.0,
+            "unbalanced_force_ratio": (float(np.mean(unbalanced)) / mean_contact
+                                       if mean_contact > 0 else 0.0),
+        }
+        for name in ("external_work", "strain_energy", "cohesive_energy", "contact_energy",
+                     "fracture_energy", "friction_energy", "damping_energy", "kinetic_energy",
+                     "energy_balance_error"):
+            values[name] = ledger[name]
+        for name in _RECORD_NAMES:
+            self.records[name].append(values[name])
+        if q > self.peak_q:
+            self.peak_q = q
+            self.peak = take_snapshot(sim, values["axial_strain"], is_peak=True)
+        self._check_health(values, stored)
+
+    def _check_health(self, values, stored):
+        step = values["step"]
+        self.max_external_work = max(self.max_external_work, abs(values["external_work"]))
+        error = values["energy_balance_error"]
+        if (len(self.records["step"]) > _HEALTH_RECORDS_GRACE
+                and abs(error) > _ENERGY_ERROR_LIMIT * self.max_external_work):
+            raise RunHealthError(
+                f"energy balance error {error:.4g} J/m at step {step} (axial strain "
+                f"{values['axial_strain']:.4f}) is {100 * abs(error) / self.max_external_work:.1f}"
+                f" % of the largest external work (limit {100 * _ENERGY_ERROR_LIMIT:.0f} %): "
+                "the time step, penalties or loading rate are not adequate")
+        if (len(self.records["step"]) > _HEALTH_RECORDS_GRACE
+                and values["kinetic_energy"] > _KINETIC_RUNAWAY_FRACTION * self.max_external_work):
+            speed = np.linalg.norm(self.sim.velocity, axis=1)
+            node = int(np.argmax(speed))
+            raise RunHealthError(
+                f"runaway kinetic energy at step {step} (axial strain "
+                f"{values['axial_strain']:.4f}): {values['kinetic_energy']:.4g} J/m is more than "
+                f"{100 * _KINETIC_RUNAWAY_FRACTION:.0f} % of the external work "
+                f"{self.max_external_work:.4g} J/m; fastest node {node} (particle "
+                f"{int(self.sim.node_body[node])}) at {speed[node]:.3g} m/s, position "
+                f"{self.sim.position[node].round(6).tolist()} m")
+
+    def all_snapshots(self) -> list:
+        """Scheduled snapshots and the peak one, ordered by axial strain."""
+        found = list(self.snapshots)
+        if self.peak is not None:
+            found.append(self.peak)
+        return sorted(found, key=lambda s: (s.axial_strain, s.is_peak))
+
+
+def _check_inputs(assembly: AssemblyData, confining_pressure: float, config: dict):
+    if assembly.kind not in ("breakable", "unbreakable"):
+        raise ValueError(f"the biaxial test needs a breakable or unbreakable assembly (from "
+                         f"'pair'), got a {assembly.kind!r} one")
+    if not (isinstance(confining_pressure, (int, float)) and math.isfinite(confining_pressure)
+            and confining_pressure > 0):
+        raise ValueError(f"--confining-pressure must be a finite pressure > 0 Pa, got "
+                         f"{confining_pressure!r}")
+    seating = config["assembly"]["seating_pressure"]
+    if seating > 0.01 * confining_pressure:
+        raise ConfigError(
+            f"assembly.seating_pressure = {seating:g} Pa must be <= 1 % of the confining "
+            f"pressure {confining_pressure:g} Pa (DESIGN §4)",
+            [("assembly.seating_pressure", f"must be <= {0.01 * confining_pressure:g}")])
+    biaxial = config["biaxial"]
+    final = biaxial["final_axial_strain"]
+    for i, s in enumerate(biaxial["snapshot_axial_strains"]):
+        if not 0 <= s <= final:
+            key = f"biaxial.snapshot_axial_strains[{i}]"
+            raise ConfigError(f"{key} = {s} must be in [0, biaxial.final_axial_strain = "
+                              f"{final}]", [(key, f"must be in [0, {final}]")])
+    if biaxial["lateral"] != "rigid":
+        raise ConfigError("biaxial.lateral = flexible (a membrane) is not available yet; use "
+                          "rigid", [("biaxial.lateral", "allowed now: rigid")])
+
+
+def _new_test(assembly: AssemblyData, confining_pressure: float, config: dict) -> BiaxialTest:
+    material, cohesive, contact, solver = parameters_from_config(config)
+    sim = Simulation(assembly.mesh, material, cohesive, contact, solver)
+    box = assembly.box
+    points = ((0.0, box[1]), (0.0, box[3]), (box[0], 0.0), (box[2], 0.0))
+    for point, normal in zip(points, _NORMALS):
+        sim.add_wall(point, normal, friction=contact.wall_friction)
+    biaxial = config["biaxial"]
+    d50 = float(np.median(assembly.particle_diameter))
+    rate = axial_strain_rate(biaxial["inertial_number"], d50, material.density,
+                             confining_pressure)
+    height = box[3] - box[1]
+    # Servo: gain * k * dt small against the sample stiffness (~E per unit length) and the
+    # contact dashpots; the cap lets the lateral walls follow dilation at several times the
+    # platen speed.
+    gain = 0.01 / (material.youngs_modulus * sim.dt)
+    return BiaxialTest(
+        sim=sim, assembly=assembly, confining_pressure=float(confining_pressure),
+        final_axial_strain=biaxial["final_axial_strain"], strain_rate=rate,
+        snapshot_strains=sorted(set(biaxial["snapshot_axial_strains"])),
+        record_every=config["solver"]["record_every"],
+        checkpoint_every=config["solver"]["checkpoint_every"], gain=gain,
+        speed_cap=10.0 * rate * height,
+        # The mass of a row of nodes along the wall: if every one of them touched it, the wall
+        # on their contact springs would ring no faster than a node does (which the time step
+        # resolves), and it is light enough to follow the rattling of the particles against it,
+        # so its force averages to sigma_3 H over a record interval.
+        wall_mass=height / float(np.mean(sim.node_size)) * float(np.mean(sim.mass)))
+
+
+def _progress_printer(printer, every=10.0):
+    last = [time.perf_counter()]
+
+    def report(line, force=False):
+        if printer is not None and (force or time.perf_counter() - last[0] >= every):
+            last[0] = time.perf_counter()
+            printer(line)
+    return report
+
+
+def run_biaxial(assembly_path: str | os.PathLike, confining_pressure: float, config: dict,
+                out: str | os.PathLike, command=None, printer=print,
+                max_consolidation_steps: int = 5_000_000) -> dict:
+    """Run the biaxial test of one assembly file at one confining pressure; write the run file.
+
+    Parameters
+    ----------
+    assembly_path : path
+        A breakable or unbreakable assembly (``python -m fdem_core pair``).
+    confining_pressure : float
+        sigma_3 (Pa).
+    config : dict
+        Full configuration (``biaxial``, ``solver``, materials).
+    out : path
+        Run file to write (netCDF); its checkpoint is ``out + '.checkpoint'``.
+    command : sequence of str, optional
+        For the file's ``history``.
+    printer : callable or None
+        Receives progress lines.
+
+    Returns
+    -------
+    dict
+        ``peak_deviatoric_stress`` (Pa), ``axial_strain_at_peak``, ``broken_cie``, ``steps``,
+        ``seconds``, ``resumed`` (bool).
+
+    Raises
+    ------
+    ValueError, ConfigError
+        Bad input, before anything runs.
+    RunHealthError
+        The run became unphysical; the last checkpoint is kept.
+    """
+    out = Path(out)
+    assembly = read_assembly(assembly_path)
+    _check_inputs(assembly, confining_pressure, config)
+    run_id = fingerprint(config, assembly=file_digest(assembly_path),
+                         confining_pressure=float(confining_pressure))
+    checkpoint = checkpoint_path(out)
+    state = read_checkpoint(checkpoint, run_id)
+    resumed = state is not None
+    test = state["test"] if resumed else _new_test(assembly, confining_pressure, config)
+    report = _progress_printer(printer)
+    sim = test.sim
+    label = f"biaxial {assembly.kind} at {confining_pressure:g} Pa"
+    if resumed:
+        report(f"{label}: resuming from {checkpoint} at step {sim.step}", force=True)
+    else:
+        report(f"{label}: {assembly.mesh.n_elements} quads, {assembly.mesh.n_cie} CIEs, "
+               f"dt = {sim.dt:.3e} s", force=True)
+    start = time.perf_counter()
+    steps_at_start = sim.step
+    try:
+        if test.phase == "consolidate":
+            test.consolidate(max_consolidation_steps,
+                             report=lambda line: report(f"{label}: {line}"))
+            report(f"{label}: consolidated in {test.consolidation_steps} steps; shearing at "
+                   f"{test.platen_speed:.4g} m/s for {test.total_steps} steps", force=True)
+        while True:
+            done = test.advance()
+            if done["checkpoint"] and not done["finished"]:
+                write_checkpoint(checkpoint, run_id, {"test": test})
+            if done["finished"]:
+                break
+            elapsed = time.perf_counter() - start
+            rate = (sim.step - steps_at_start) / max(elapsed, 1e-9)
+            left = (test.total_steps - test.shear_step()) / max(rate, 1e-9)
+            report(f"{label}: axial strain {test.records['axial_strain'][-1]:.4f} of "
+                   f"{test.final_axial_strain}, q = {test.records['deviatoric_stress'][-1]:.4g} "
+                   f"Pa, {rate:,.0f} steps/s, about {left / 60:.1f} min left")
+    except SimulationError as error:
+        bad = np.flatnonzero(~np.isfinite(sim.position).all(axis=1))
+        where = (f"; first non-finite node {int(bad[0])} of particle "
+                 f"{int(sim.node_body[bad[0]])}" if len(bad) else "")
+        raise RunHealthError(f"{label}: {error}{where}; the last checkpoint is kept") from error
+    except RunHealthError as error:
+        raise RunHealthError(f"{label}: {error}; the last checkpoint is kept") from error
+
+    records = test.records
+    q = np.asarray(records["deviatoric_stress"])
+    peak = int(np.argmax(q))
+    attrs = {
+        "confining_pressure": float(confining_pressure),
+        "lateral_boundary": config["biaxial"]["lateral"],
+        "inertial_number": float(config["biaxial"]["inertial_number"]),
+        "axial_strain_rate": float(test.strain_rate),
+        "platen_speed": float(test.platen_speed),
+        "initial_height": float(test.height0),
+        "initial_area": float(test.area0),
+        "time_step": float(sim.dt),
+        "consolidation_steps": int(test.consolidation_steps),
+        "damping_kind": sim.solver.damping_kind,
+    }
+    title = (f"biaxial test of the {assembly.kind} assembly (seed {assembly.seed}, replicate "
+             f"{assembly.replicate}) at sigma_3 = {confining_pressure:g} Pa")
+    dataset = run_dataset(assembly, records, test.all_snapshots(), config, title,
+                          command=command, attrs=attrs)
+    write_run(out, dataset)
+    if checkpoint.exists():
+        checkpoint.unlink()
+    seconds = time.perf_counter() - start
+    summary = {"peak_deviatoric_stress": float(q[peak]),
+               "axial_strain_at_peak": float(records["axial_strain"][peak]),
+               "broken_cie": int(records["broken_cie"][-1]), "steps": int(sim.step),
+               "seconds": seconds, "resumed": resumed}
+    report(f"{label}: peak q = {q[peak]:.4g} Pa at axial strain "
+           f"{summary['axial_strain_at_peak']:.4f}, {summary['broken_cie']} broken CIEs; "
+           f"{sim.step} steps in {seconds:.1f} s; wrote {out}", force=True)
+    return summary
+

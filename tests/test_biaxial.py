@@ -1,0 +1,214 @@
+"""The biaxial test protocol on a tiny disc packing: outputs, physics checks, resume, bad input.
+
+The packing is 25 discs on a jittered hexagonal lattice (no compaction needed: consolidation to
+sigma_3 packs it), sheared slowly enough (I = 1.5e-4) to be quasi-static.
+"""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import xarray as xr
+import yaml
+
+import fdem_core as fc
+from fdem_core.assembly_io import AssemblyData, pair_assemblies, write_assembly
+from fdem_core.biaxial import run_biaxial
+from fdem_core.checkpoint import checkpoint_path
+from fdem_core.compaction import solid_area, void_ratio
+from fdem_core.config import ConfigError, load_config
+from fdem_core.run_file import RECORD_VARIABLES
+
+ROOT = Path(__file__).resolve().parents[1]
+SIGMA3 = 1.0e6
+CONFIG = {
+    # weak grains, so that CIEs fail within the short test
+    "cohesive": {"tensile_strength": 1.5e6, "cohesion": 4.5e6},
+    "biaxial": {"final_axial_strain": 0.012, "inertial_number": 1.5e-4,
+                "snapshot_axial_strains": [0.0, 0.006, 0.012]},
+    "solver": {"record_every": 500, "checkpoint_every": 0},
+}
+DESIGN_RECORDS = (
+    "time axial_strain volumetric_strain sigma_1 sigma_3 deviatoric_stress mean_stress "
+    "mobilized_friction_angle void_ratio coordination_number broken_cie broken_cie_tensile "
+    "broken_cie_shear n_fragments external_work strain_energy cohesive_energy contact_energy "
+    "fracture_energy friction_energy damping_energy kinetic_energy energy_balance_error").split()
+
+
+def disc_packing(n=5, d0=0.01, seed=3):
+    rng = np.random.default_rng(seed)
+    pitch = 1.03 * d0
+    parts, polygons, diameters = [], [], []
+    for j in range(n):
+        for i in range(n):
+            d = d0 * rng.uniform(0.8, 0.97)
+            centre = (np.array([(i + 0.5 + 0.5 * (j % 2)) * pitch, (j * 0.866 + 0.5) * pitch])
+                      + rng.uniform(-0.04, 0.04, 2) * d0)
+            nodes, quads = fc.mesh_disc(d, d / 4, seed=int(rng.integers(1 << 30)))
+            parts.append((nodes + centre, quads))
+            polygons.append(fc.regular_polygon(d, 12) + centre)
+            diameters.append(d)
+    mesh = fc.combine_meshes(parts)
+    box = [0.0, 0.0, (n + 0.5) * pitch, ((n - 1) * 0.866 + 1) * pitch]
+    e = void_ratio(box[2] * box[3], solid_area(mesh.reference_position, mesh.element_nodes))
+    return AssemblyData(mesh=mesh, box=box, void_ratio=e, particle_diameter=np.array(diameters),
+                        polygons=polygons, kind="compacted", seed=seed)
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("biaxial")
+    breakable, unbreakable = pair_assemblies(disc_packing())
+    config = load_config(overrides=CONFIG)
+    out = {}
+    for kind, data in (("breakable", breakable), ("unbreakable", unbreakable)):
+        write_assembly(folder / f"{kind}.nc", data, command="test")
+        run_biaxial(folder / f"{kind}.nc", SIGMA3, config, folder / f"run_{kind}.nc",
+                    command="test", printer=None)
+        out[kind] = xr.open_dataset(folder / f"run_{kind}.nc")
+    out["folder"] = folder
+    out["config"] = config
+    yield out
+    for kind in ("breakable", "unbreakable"):
+        out[kind].close()
+
+
+@pytest.mark.parametrize("kind", ["breakable", "unbreakable"])
+def test_run_file_has_every_variable_with_units(runs, kind):
+    ds = runs[kind]
+    for name in DESIGN_RECORDS:
+        assert ds[name].dims == ("record",), name
+        assert ds[name].attrs["units"] == RECORD_VARIABLES[name][0], name
+        assert ds[name].attrs["long_name"], name
+    for name in ("node_reference_position", "element_nodes", "element_particle",
+                 "particle_diameter", "node_position", "element_stress", "fragment_id",
+                 "contact_count", "contact_body_a", "contact_normal_force"):
+        assert name in ds, name
+    if kind == "breakable":
+        assert "cie_nodes" in ds and "cie_damage" in ds
+    assert ds.contact_count.attrs["sample_dimension"] == "contact"
+    assert int(ds.contact_count.sum()) == ds.sizes["contact"]
+    # scheduled snapshots plus the peak one
+    assert list(ds.snapshot_axial_strain.values[ds.snapshot_is_peak.values == 0]) == \
+        pytest.approx([0.0, 0.006, 0.012], abs=1e-6)
+    assert int(ds.snapshot_is_peak.sum()) == 1
+    assert ds.attrs["Conventions"].startswith("CF-") and "configuration" in ds.attrs
+    assert ds.attrs["confining_pressure"] == SIGMA3
+    assert ds.axial_strain.values[0] == 0.0
+    assert ds.axial_strain.values[-1] == pytest.approx(0.012, abs=1e-4)
+
+
+@pytest.mark.parametrize("kind", ["breakable", "unbreakable"])
+def test_quasi_static_and_energy_balance(runs, kind):
+    ds = runs[kind]
+    work = float(np.max(np.abs(ds.external_work)))
+    assert float(np.max(np.abs(ds.energy_balance_error))) < 0.02 * work
+    stored = ds.strain_energy + ds.cohesive_energy + ds.contact_energy
+    assert float(np.mean(ds.kinetic_energy[1:] / stored[1:])) < 0.01
+    # sigma_3 held within 2 % over the shear
+    assert float(np.max(np.abs(ds.sigma_3 / SIGMA3 - 1.0))) < 0.02
+
+
+def test_breakable_follows_unbreakable_until_the_first_cie_fails(runs):
+    b, u = runs["breakable"], runs["unbreakable"]
+    assert int(b.broken_cie[-1]) > 0, "the test needs CIE failures to compare before them"
+    assert int(u.broken_cie[-1]) == 0
+    intact = np.flatnonzero(b.broken_cie.values == 0)
+    strain = b.axial_strain.values[intact]
+    q_b = b.deviatoric_stress.values[intact]
+    q_u = np.interp(strain, u.axial_strain.values, u.deviatoric_stress.values)
+    loaded = strain > 0.002  # past the start-up of the platen
+    assert loaded.sum() >= 3
+    assert np.max(np.abs(q_b[loaded] - q_u[loaded]) / np.abs(q_u[loaded])) < 0.08
+
+
+def test_fracture_energy_is_the_sum_over_cies(runs):
+    b = runs["breakable"]
+    assert float(b.fracture_energy[-1]) > 0
+    # per-CIE dissipation is not stored in the run file; the run's broken-CIE count and the
+    # ledger's fracture energy must at least be consistent with GI..GII per unit length
+    lengths = np.linalg.norm(
+        b.node_reference_position.values[b.cie_nodes.values[:, 1]]
+        - b.node_reference_position.values[b.cie_nodes.values[:, 0]], axis=1)
+    damage = b.cie_damage.values[-1]
+    failed = damage >= 1.0
+    cohesive = runs["config"]["cohesive"]
+    assert int(failed.sum()) == int(b.broken_cie[-1])
+    assert float(b.fracture_energy[-1]) >= cohesive["fracture_energy_mode_1"] * \
+        float(lengths[failed].sum()) * 0.9
+
+
+def test_bad_input_fails_clearly_and_writes_nothing(tmp_path, runs):
+    config = runs["config"]
+    folder = runs["folder"]
+    not_assembly = tmp_path / "not.nc"
+    xr.Dataset({"x": ("a", [1.0])}).to_netcdf(not_assembly)
+    cases = [
+        ((not_assembly, SIGMA3, config), ValueError, "not an assembly"),
+        ((folder / "breakable.nc", -1e5, config), ValueError, "--confining-pressure"),
+        ((folder / "breakable.nc", 1e5, config), ConfigError, "assembly.seating_pressure"),
+    ]
+    for args, error, message in cases:
+        out = tmp_path / "out.nc"
+        with pytest.raises(error, match=message):
+            run_biaxial(*args, out, printer=None)
+        assert not out.exists() and not checkpoint_path(out).exists()
+    with pytest.raises(Exception, match="final_axial_strain"):
+        load_config(overrides={"biaxial": {"final_axial_strain": 0.9}})
+
+
+def test_killed_run_resumes_bit_identical(tmp_path):
+    breakable, _ = pair_assemblies(disc_packing(n=4, seed=5))
+    write_assembly(tmp_path / "assembly.nc", breakable, command="test")
+    config = {**CONFIG, "biaxial": {**CONFIG["biaxial"], "final_axial_strain": 0.01,
+                                    "inertial_number": 1e-3,
+                                    "snapshot_axial_strains": [0.0, 0.01]},
+              "solver": {"record_every": 200, "checkpoint_every": 2000}}
+    (tmp_path / "run.yaml").write_text(yaml.safe_dump(config))
+    command = [sys.executable, "-m", "fdem_core", "biaxial", "--config", "run.yaml",
+               "--assembly", "assembly.nc", "--confining-pressure", str(SIGMA3)]
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    done = subprocess.run(command + ["--out", "whole.nc"], cwd=tmp_path, env=env,
+                          capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr
+    whole = xr.open_dataset(tmp_path / "whole.nc")
+    steps = whole.step.values
+    consolidation = int(whole.attrs["consolidation_steps"])
+    # kill the second run once a checkpoint about half-way through shear exists
+    half = consolidation + (steps[-1] - consolidation) // 2
+    process = subprocess.Popen(command + ["--out", "killed.nc"], cwd=tmp_path, env=env,
+                               stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    checkpoint = checkpoint_path(tmp_path / "killed.nc")
+    deadline = time.time() + 600
+    import pickle
+    while time.time() < deadline and process.poll() is None:
+        if checkpoint.exists():
+            try:
+                state = pickle.loads(checkpoint.read_bytes())["state"]["test"]
+            except Exception:  # caught mid-rename: look again
+                state = None
+            if state is not None and state.sim.step >= half:
+                break
+        time.sleep(0.05)
+    assert process.poll() is None, "the run finished before it could be killed"
+    process.send_signal(signal.SIGKILL)
+    process.wait()
+    assert checkpoint.exists() and not (tmp_path / "killed.nc").exists()
+    again = subprocess.run(command + ["--out", "killed.nc"], cwd=tmp_path, env=env,
+                           capture_output=True, text=True, timeout=600)
+    assert again.returncode == 0, again.stderr
+    assert "resuming" in again.stdout
+    assert not checkpoint.exists()
+    resumed = xr.open_dataset(tmp_path / "killed.nc")
+    for name in RECORD_VARIABLES:
+        if name in whole:
+            assert np.array_equal(whole[name].values, resumed[name].values), name
+    for name in ("node_position", "element_stress", "cie_damage", "contact_normal_force"):
+        assert np.array_equal(whole[name].values, resumed[name].values), name
+    whole.close()
+    resumed.close()
