@@ -32,6 +32,7 @@ CONFIG = {
     "biaxial": {"final_axial_strain": 0.012, "inertial_number": 1.5e-4,
                 "snapshot_axial_strains": [0.0, 0.006, 0.012]},
     "solver": {"record_every": 500, "checkpoint_every": 0},
+    "analysis": {"residual_window": 0.005, "dilatancy_window": 0.005},
 }
 DESIGN_RECORDS = (
     "time axial_strain volumetric_strain sigma_1 sigma_3 deviatoric_stress mean_stress "
