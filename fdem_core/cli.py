@@ -75,6 +75,20 @@ def _pair(args) -> int:
     return 0
 
 
+def _crush(args) -> int:
+    from .assembly_io import read_assembly
+    from .crushing import crushing_dataset, crushing_particle, run_crushing
+    from .run_file import write_run
+
+    config = _config(args)
+    assembly = read_assembly(args.assembly) if args.assembly is not None else None
+    particle = crushing_particle(config, assembly, args.particle)
+    result = run_crushing(config, particle, printer=print)
+    write_run(args.out, crushing_dataset(result, config, command=sys.argv))
+    print(f"wrote {args.out}")
+    return 0
+
+
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="python -m fdem_core",
@@ -103,6 +117,13 @@ def _parser() -> argparse.ArgumentParser:
                       help="compacted assembly (from 'compact')")
     pair.add_argument("--out-unbreakable", metavar="FILE", required=True,
                       help="where to write the unbreakable twin")
+    crush = command("crush", "single-particle crushing test: one breakable particle (config "
+                    "section 'crushing') between rigid platens; --out: run netCDF",
+                    _crush)
+    crush.add_argument("--assembly", metavar="FILE", help="assembly file to take the "
+                       "particle from (crushing.shape: assembly_particle)")
+    crush.add_argument("--particle", metavar="N", type=int, help="index of the particle in "
+                       "--assembly (default: the one whose centroid is nearest the box centre)")
     command("demo", "crush one breakable disc between rigid platens (config section "
             "'crushing') and print the force, breakage and energy ledger", _demo)
     bench = command("bench", "print bulk element-steps per second of a breakable disc packing "
@@ -114,7 +135,7 @@ def _parser() -> argparse.ArgumentParser:
 
 
 # Commands whose result is a file: --out is required for them.
-_WRITES_A_FILE = ("assemble", "compact", "pair")
+_WRITES_A_FILE = ("assemble", "compact", "pair", "crush")
 
 
 def main(argv=None) -> int:
