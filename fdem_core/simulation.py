@@ -32,6 +32,10 @@ from .timestep import bulk_frequency_bound, spring_frequency_bound, stable_time_
 __all__ = ["Simulation", "SimulationError"]
 
 _MIXED_LAW_CODE = {"bk": 0, "power": 1}
+# Contact results of the last evaluated step, carried over a refresh of the contact surfaces.
+_PAIR_RESULTS = ("_pair_state", "_pair_force", "_pair_xi", "_pair_gap", "_pair_energy",
+                 "_pair_dissipation")
+_WALL_RESULTS = ("_wall_node_force", "_wall_node_energy", "_wall_node_dissipation")
 # Below this many elements + CIEs per thread, an extra thread costs more than it saves.
 _ITEMS_PER_THREAD = 3000
 
@@ -200,19 +204,30 @@ class Simulation:
         return spring_frequency_bound(nodes, nodes, k[nodes], self.mass)
 
     def _refresh_contact_surfaces(self):
-        """Recompute contact nodes, tributary lengths and the pair list; keep friction history."""
+        """Recompute contact nodes, tributary lengths and the pair list; keep friction history.
+
+        The contact results of the last evaluated step (per pair and per wall contact: state,
+        force, stored energy, ...) are carried over to the pairs and nodes that remain, so
+        :meth:`energy` and :meth:`contacts` read the same state before and after a refresh
+        (the driver overwrites these arrays in the next step before it reads them).
+        """
         n = self.mesh.n_nodes
         old_nodes = self._contact_nodes
         old_count = max(int(self._pair_count[0]), 0)
         old_keys = old_ft = None
+        old_results = {}
         if old_count:
             old_keys = (old_nodes[self._pair_node[:old_count]] * len(self.seg_nodes)
                         + self._pair_seg[:old_count])
             old_ft = self._pair_ft_old[:old_count].copy()
+            old_results = {name: getattr(self, name)[:old_count].copy()
+                           for name in _PAIR_RESULTS}
         old_wall_ft = {}
+        old_wall_results = {}
         if len(old_nodes) and hasattr(self, "_wall_ft_old"):
             old_wall_ft = {int(node): self._wall_ft_old[i].copy()
                            for i, node in enumerate(old_nodes)}
+            old_wall_results = {name: getattr(self, name).copy() for name in _WALL_RESULTS}
 
         self.active_segments = np.flatnonzero(self.seg_active).astype(np.int64)
         self.node_tributary = segment_tributary_lengths(self.mesh.reference_position,
@@ -245,6 +260,10 @@ class Simulation:
             where = np.minimum(where, old_count - 1)
             match = old_keys[where] == new_keys
             self._pair_ft_old[:count] = np.where(match, old_ft[where], 0.0)
+            for name, values in old_results.items():
+                kept = values[where]
+                kept[~match] = 0
+                getattr(self, name)[:count] = kept
         self._pair_start = np.zeros(k + 1, dtype=np.int64)
         np.cumsum(np.bincount(pair_node, minlength=k), out=self._pair_start[1:])
         self._build_position = self.position[self._contact_nodes].copy()
@@ -257,6 +276,13 @@ class Simulation:
         self._wall_node_force = np.zeros((k, n_walls, 2))
         self._wall_node_energy = np.zeros((k, n_walls))
         self._wall_node_dissipation = np.zeros((k, n_walls, 2))
+        if old_wall_results and old_wall_results["_wall_node_energy"].shape[1] == n_walls:
+            old_index = np.full(n, -1, dtype=np.int64)
+            old_index[old_nodes] = np.arange(len(old_nodes))
+            source = old_index[self._contact_nodes]
+            kept = source >= 0
+            for name, values in old_wall_results.items():
+                getattr(self, name)[kept] = values[source[kept]]
 
     def _allocate_pairs(self, capacity: int):
         capacity = max(int(capacity), 1)

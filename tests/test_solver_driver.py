@@ -52,3 +52,32 @@ def test_failure_steps_lie_within_the_run_and_time_counts_steps():
     assert np.all((failed_steps >= 1) & (failed_steps <= sim.step))
     # faces of failed CIEs are contact surfaces
     assert np.all(sim.seg_active[sim.mesh.cie_edges[sim.cie_failed].ravel()] == 1)
+
+
+def test_ledger_and_contacts_read_the_same_across_a_contact_surface_refresh():
+    """A CIE failure at the last step of a run() call rebuilds the contact surfaces after that
+    step; the energy ledger and the contact list must still describe that step (the wall
+    contacts of the platens are not forgotten until the next step)."""
+    nodes, quads = fc.mesh_disc(0.015, 0.015 / 8)
+    mesh = fc.insert_cohesive_elements(fc.make_mesh(nodes, quads))
+    sim = fc.Simulation(mesh)
+    y = mesh.reference_position[:, 1]
+    top = sim.add_wall((0.0, y.max()), (0.0, -1.0), velocity=(0.0, -0.5), friction=0.5)
+    sim.add_wall((0.0, y.min()), (0.0, 1.0), friction=0.5)
+    sim.run(1000)
+    previous = sim.energy()
+    failures = 0
+    while failures < 3 and sim.step < 8000:
+        broken = int(sim.cie_failed.sum())
+        sim.run(1)  # every step ends a run() call
+        ledger = sim.energy()
+        if int(sim.cie_failed.sum()) > broken:
+            failures += 1
+            # the platens still press on the disc: their contacts and energy are there
+            assert sim.wall_normal_force(top) > 0
+            assert ledger["contact_energy"] > 0.5 * previous["contact_energy"] > 0
+            walls = sim.contacts()["body_b"] < 0
+            assert walls.sum() >= 2
+            assert abs(ledger["energy_balance_error"]) < 0.02 * ledger["external_work"]
+        previous = ledger
+    assert failures == 3
