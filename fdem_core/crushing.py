@@ -50,7 +50,7 @@ from .run_file import Snapshot, run_dataset, take_snapshot
 from .simulation import Simulation
 
 __all__ = ["SHAPES", "CrushingParticle", "CrushingResult", "crushing_particle", "run_crushing",
-           "crushing_dataset", "ENERGY_TERMS"]
+           "crushing_dataset", "ENERGY_TERMS", "ENERGY_WARNING_RATIO"]
 
 SHAPES = ("disc", "polygon", "assembly_particle")
 
@@ -58,6 +58,8 @@ SHAPES = ("disc", "polygon", "assembly_particle")
 ENERGY_TERMS = ("external_work", "strain_energy", "cohesive_energy", "contact_energy",
                 "fracture_energy", "friction_energy", "damping_energy", "kinetic_energy",
                 "energy_balance_error")
+# Above this |energy balance error| / external work the summary warns.
+ENERGY_WARNING_RATIO = 0.05
 _RECORD_NAMES = ("step", "time", "platen_displacement", "platen_force", "broken_cie",
                  "broken_cie_tensile", "broken_cie_shear", "n_fragments") + ENERGY_TERMS + (
                     "kinetic_energy_ratio",)
@@ -112,7 +114,8 @@ class CrushingResult:
         compressive positive, on the moving top platen), ``broken_cie``,
         ``broken_cie_tensile``, ``broken_cie_shear``, ``n_fragments``, the energy ledger
         (:data:`ENERGY_TERMS`, J/m) and ``kinetic_energy_ratio`` (kinetic over stored elastic
-        energy, NaN while nothing is stored).
+        energy; NaN while the stored energy is below 1e-9 of the particle's elastic energy at
+        a uniform stress T, as at step 0).
     snapshots : list of Snapshot
         At the start, at the peak platen force (``is_peak``) and at the end, in step order
         (one snapshot where two of them fall on the same step). Their ``axial_strain`` is the
@@ -172,8 +175,18 @@ class CrushingResult:
         """Fragments at the end (elements joined by intact CIEs)."""
         return int(self.records["n_fragments"][-1])
 
+    @property
+    def energy_balance_error_ratio(self) -> float:
+        """Largest ``|energy_balance_error|`` over the records relative to the largest external
+        work (NaN while no work was done)."""
+        work = float(np.max(self.records["external_work"]))
+        error = float(np.max(np.abs(self.records["energy_balance_error"])))
+        return error / work if work > 0 else math.nan
+
     def summary(self) -> str:
-        """A few lines for the terminal: peak, strength, breakage, fragments, ledger."""
+        """A few lines for the terminal: peak, strength, breakage, fragments, ledger, and a
+        warning when the energy balance error exceeded :data:`ENERGY_WARNING_RATIO` of the
+        external work (a run that went unstable or lost energy in its bookkeeping)."""
         p = self.particle
         n_cie = p.mesh.n_cie
         lines = [
@@ -186,6 +199,11 @@ class CrushingResult:
                 f"{name} {self.energy[name]:.4g}" for name in ENERGY_TERMS),
             f"{self.steps} steps in {self.seconds:.1f} s",
         ]
+        ratio = self.energy_balance_error_ratio
+        if ratio > ENERGY_WARNING_RATIO:
+            lines.append(f"warning: the energy balance error reached {100 * ratio:.3g} % of the "
+                         "external work: do not trust this run's numbers (the record "
+                         "energy_balance_error of the run file shows when it happened)")
         return "\n".join(lines)
 
 
@@ -377,6 +395,11 @@ def _run(config, crushing, particle, material, cohesive, contact, solver, printe
                 f"{mesh.n_cie} CIEs, dt = {sim.dt:.3e} s, platen speed {speed:.4g} m/s, "
                 f"{total_steps} steps to {final * 1e3:.4g} mm")
 
+    # Below this stored energy (J/m; 1e-9 of the particle's elastic energy at a uniform stress
+    # T) the kinetic energy ratio is a ratio of round-off values and is recorded as NaN.
+    particle_area = float(np.sum(sim.element_area))
+    stored_floor = 1e-9 * 0.5 * cohesive.tensile_strength**2 / material.youngs_modulus \
+        * particle_area
     records = {name: [] for name in _RECORD_NAMES}
     snapshots: list[Snapshot] = []
     peak = {"force": -math.inf, "displacement": 0.0, "snapshot": None}
@@ -397,7 +420,8 @@ def _run(config, crushing, particle, material, cohesive, contact, solver, printe
             "broken_cie_tensile": int(np.sum(modes == 1)),
             "broken_cie_shear": int(np.sum(modes == 2)),
             "n_fragments": int(sim.fragment_id().max() + 1),
-            "kinetic_energy_ratio": ledger["kinetic_energy"] / stored if stored > 0 else math.nan,
+            "kinetic_energy_ratio": (ledger["kinetic_energy"] / stored if stored > stored_floor
+                                     else math.nan),
         }
         values.update({name: ledger[name] for name in ENERGY_TERMS})
         for name in _RECORD_NAMES:
