@@ -89,6 +89,14 @@ def _crush(args) -> int:
     return 0
 
 
+def _biaxial(args) -> int:
+    from .biaxial import run_biaxial
+
+    config = _config(args)
+    run_biaxial(args.assembly, args.confining_pressure, config, args.out, command=sys.argv)
+    return 0
+
+
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="python -m fdem_core",
@@ -124,6 +132,13 @@ def _parser() -> argparse.ArgumentParser:
                        "particle from (crushing.shape: assembly_particle)")
     crush.add_argument("--particle", metavar="N", type=int, help="index of the particle in "
                        "--assembly (default: the one whose centroid is nearest the box centre)")
+    biaxial = command("biaxial", "consolidate an assembly to the confining pressure and shear "
+                      "it between rigid platens (config sections 'biaxial', 'solver'); --out: "
+                      "run netCDF, resumed from its checkpoint if one exists", _biaxial)
+    biaxial.add_argument("--assembly", metavar="FILE", required=True,
+                         help="breakable or unbreakable assembly (from 'pair')")
+    biaxial.add_argument("--confining-pressure", metavar="PA", type=float, required=True,
+                         help="confining pressure sigma_3 (Pa)")
     command("demo", "crush one breakable disc between rigid platens (config section "
             "'crushing') and print the force, breakage and energy ledger", _demo)
     bench = command("bench", "print bulk element-steps per second of a breakable disc packing "
@@ -135,7 +150,7 @@ def _parser() -> argparse.ArgumentParser:
 
 
 # Commands whose result is a file: --out is required for them.
-_WRITES_A_FILE = ("assemble", "compact", "pair", "crush")
+_WRITES_A_FILE = ("assemble", "compact", "pair", "biaxial", "crush")
 
 
 def main(argv=None) -> int:
