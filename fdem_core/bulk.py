@@ -229,9 +229,11 @@ def _quad_forces_serial(position, velocity, element_nodes, shape_gradient, eleme
 
 @njit(cache=True)
 def _lumped_mass(element_nodes, element_area, density, nodal_mass):
-    """Add a quarter of each element's mass to each of its corners, in element order."""
+    """Add a quarter of each element's mass to each of its corners, in element order.
+
+    ``density`` holds one value per element."""
     for e in range(element_nodes.shape[0]):
-        quarter = 0.25 * density * element_area[e]
+        quarter = 0.25 * density[e] * element_area[e]
         for a in range(4):
             nodal_mass[element_nodes[e, a]] += quarter
 
@@ -403,8 +405,8 @@ def lumped_mass(element_nodes, element_area, density, n_nodes):
         Corner node indices of each element.
     element_area : array_like, shape (m,)
         Reference element areas A0 (m^2), > 0.
-    density : float
-        Mass density rho (kg/m^3), > 0.
+    density : float or array_like, shape (m,)
+        Mass density rho (kg/m^3), > 0: one for all elements, or one per element.
     n_nodes : int
         Number of nodes n.
 
@@ -417,9 +419,17 @@ def lumped_mass(element_nodes, element_area, density, n_nodes):
     n_nodes = _node_count(n_nodes)
     element_nodes = _element_nodes(element_nodes, n_nodes)
     element_area = _positive_area(element_area, element_nodes.shape[0])
-    density = _real_scalar("density", density)
-    if density <= 0.0:
-        raise ValueError(f"density must be > 0, got {density}")
+    m = element_nodes.shape[0]
+    if np.ndim(density) == 0:
+        density = _real_scalar("density", density)
+        if density <= 0.0:
+            raise ValueError(f"density must be > 0, got {density}")
+        density = np.full(m, density)
+    else:
+        density = _real_array("density", density, (m,))
+        if np.any(density <= 0.0):
+            bad = int(np.flatnonzero(density <= 0.0)[0])
+            raise ValueError(f"density must be > 0, element {bad} has {density[bad]}")
     nodal_mass = np.zeros(n_nodes)
     _lumped_mass(element_nodes, element_area, density, nodal_mass)
     return nodal_mass

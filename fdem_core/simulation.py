@@ -40,6 +40,27 @@ class SimulationError(RuntimeError):
     """The run cannot go on (non-finite state, ...); the message names step and quantity."""
 
 
+def _check_body_material(body_material, n_bodies: int) -> dict:
+    """Validate ``body_material`` (body id -> Material) and return it as a plain dict."""
+    if body_material is None:
+        return {}
+    if not isinstance(body_material, dict):
+        raise TypeError("body_material must be a dict of body id -> Material, got "
+                        f"{type(body_material).__name__}")
+    checked = {}
+    for body, own in body_material.items():
+        if isinstance(body, (bool, np.bool_)) or not isinstance(body, (int, np.integer)):
+            raise TypeError(f"body_material keys must be body ids (int), got {body!r}")
+        if not 0 <= body < n_bodies:
+            raise ValueError(f"body_material: body {body} is not in the mesh's bodies "
+                             f"0..{n_bodies - 1}")
+        if not isinstance(own, Material):
+            raise TypeError(f"body_material[{body}] must be a fdem_core.Material, got "
+                            f"{type(own).__name__}")
+        checked[int(body)] = own
+    return checked
+
+
 def _incidence(items_nodes: np.ndarray, n_nodes: int):
     """CSR map node -> (item * 4 + corner) entries, ordered by item then corner."""
     flat = items_nodes.ravel()
@@ -62,12 +83,20 @@ class Simulation:
         Used when ``mesh`` has CIEs.
     contact : ContactParameters, optional
     solver : SolverParameters, optional
+    body_material : dict of int to Material, optional
+        Own material of some bodies (e.g. a membrane, :mod:`fdem_core.membrane`): their elements
+        use its density, Young's modulus and Poisson ratio for mass, bulk stiffness, hourglass
+        control, CIE penalties and the stable time step. Every other body uses ``material``.
+        Contact penalties always use ``material`` (the particles' modulus, ``kn = alpha_n E /
+        h`` with ``h`` the slave node's element size), whichever bodies touch: a soft body then
+        lets no particle into it, and its density decides whether its contacts cost time step.
     """
 
     def __init__(self, mesh: Mesh, material: Material | None = None,
                  cohesive: CohesiveParameters | None = None,
                  contact: ContactParameters | None = None,
-                 solver: SolverParameters | None = None):
+                 solver: SolverParameters | None = None,
+                 body_material: dict | None = None):
         if not isinstance(mesh, Mesh):
             raise TypeError(f"mesh must be a fdem_core.Mesh, got {type(mesh).__name__}")
         self.mesh = mesh
@@ -78,6 +107,21 @@ class Simulation:
         n = mesh.n_nodes
         m = mesh.n_elements
         mat = self.material
+        self.body_material = _check_body_material(body_material, mesh.n_bodies)
+        # Materials in use: 0 is ``material``, then each distinct body material.
+        self._materials = [mat]
+        body_index = np.zeros(mesh.n_bodies, dtype=np.int64)
+        for body, own in sorted(self.body_material.items()):
+            if own not in self._materials:
+                self._materials.append(own)
+            body_index[body] = self._materials.index(own)
+        self.element_material = body_index[mesh.element_body]
+        self.element_density = np.array([x.density for x in self._materials])[
+            self.element_material]
+        self.element_lame_lambda = np.array([x.lame_lambda for x in self._materials])[
+            self.element_material]
+        self.element_shear_modulus = np.array([x.shear_modulus for x in self._materials])[
+            self.element_material]
 
         # Nodes.
         self.position = mesh.reference_position.copy()
@@ -93,7 +137,7 @@ class Simulation:
         # Bulk elements.
         self.shape_gradient, self.element_area, self.hourglass_vector = bulk_geometry(
             mesh.reference_position, mesh.element_nodes)
-        self.mass = lumped_mass(mesh.element_nodes, self.element_area, mat.density, n)
+        self.mass = lumped_mass(mesh.element_nodes, self.element_area, self.element_density, n)
         if np.any(self.mass <= 0):
             raise ValueError("every node must belong to an element (a node has no mass)")
         self.element_force = np.zeros((m, 4, 2))
@@ -113,10 +157,16 @@ class Simulation:
         self.cie_weight = 0.5 * np.linalg.norm(ref[cn[:, 1]] - ref[cn[:, 0]], axis=1)
         cie_size = np.sqrt(0.5 * self.element_area[mesh.cie_elements].sum(axis=1)) if c else \
             np.zeros(0)
-        self.kn0, self.ks0 = penalty_stiffness(mat.youngs_modulus, mat.poisson_ratio, cie_size,
-                                               self.cohesive.penalty_factor)
-        self.kn0 = np.ascontiguousarray(self.kn0, dtype=np.float64).reshape(c)
-        self.ks0 = np.ascontiguousarray(self.ks0, dtype=np.float64).reshape(c)
+        self.kn0 = np.zeros(c)
+        self.ks0 = np.zeros(c)
+        cie_material = self.element_material[mesh.cie_elements[:, 0]]
+        for k, own in enumerate(self._materials):
+            chosen = cie_material == k
+            if chosen.any():
+                kn0, ks0 = penalty_stiffness(own.youngs_modulus, own.poisson_ratio,
+                                             cie_size[chosen], self.cohesive.penalty_factor)
+                self.kn0[chosen] = kn0
+                self.ks0[chosen] = ks0
         self.cie_state = CohesiveState.empty(c)
         self._cie_damping_energy = np.zeros(c)
         self._node_cie_ptr, self._node_cie_entry = _incidence(cn, n)
@@ -161,9 +211,17 @@ class Simulation:
 
         # Time step and damping.
         sp = self.solver
-        omega2_bulk = bulk_frequency_bound(self.shape_gradient, self.element_area,
-                                           self.hourglass_vector, mat.density, mat.lame_lambda,
-                                           mat.shear_modulus, sp.hourglass_coefficient)
+        omega2_bulk = 0.0
+        for k, own in enumerate(self._materials):
+            chosen = self.element_material == k
+            if chosen.all():
+                chosen = slice(None)  # one material: no copies of the element arrays
+            elif not chosen.any():
+                continue
+            omega2_bulk = max(omega2_bulk, bulk_frequency_bound(
+                self.shape_gradient[chosen], self.element_area[chosen],
+                self.hourglass_vector[chosen], own.density, own.lame_lambda,
+                own.shear_modulus, sp.hourglass_coefficient))
         pairs_a = np.concatenate([cn[:, 0], cn[:, 1]])
         pairs_b = np.concatenate([cn[:, 3], cn[:, 2]])
         springs = np.concatenate([self.kn0, self.kn0]) * np.concatenate(
@@ -480,7 +538,7 @@ class Simulation:
                 self._node_cie_ptr, self._node_cie_entry, self._internal_force,
                 self._contact_force,
                 self.mesh.element_nodes, self.shape_gradient, self.element_area,
-                self.hourglass_vector, self.material.lame_lambda, self.material.shear_modulus,
+                self.hourglass_vector, self.element_lame_lambda, self.element_shear_modulus,
                 self.solver.hourglass_coefficient, self.damping_beta,
                 self.element_force, self.element_stress, self.element_strain_energy,
                 self._element_damping_power, self._element_damping_energy,

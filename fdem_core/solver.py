@@ -5,8 +5,9 @@ Central-difference integration with lumped masses. One step ``n`` of :func:`_adv
 1. move the walls and the nodes: ``x_n = x_{n-1} + dt v_{n-1/2}`` (skipped on the very first
    evaluation of a run, which computes the forces at the initial configuration);
 2. refresh the Verlet contact list when a contact node moved more than half the margin;
-3. internal forces at ``x_n``: bulk quads and CIEs, each into its own slot, then gathered per
-   node in a fixed order (no scatter-add in parallel loops: bit-identical for any thread count);
+3. internal forces at ``x_n``: bulk quads (each with its own Lamé constants, so bodies can have
+   their own material) and CIEs, each into its own slot, then gathered per node in a fixed
+   order (no scatter-add in parallel loops: bit-identical for any thread count);
 4. contact forces (node-to-segment and node-to-wall), scattered serially in pair order;
 5. external work of walls, applied loads and supports (trapezoidal rule);
 6. ``v_{n+1/2} = v_{n-1/2} + dt (f_ext + f_contact - f_int) / m``; supports and servo walls.
@@ -55,7 +56,8 @@ def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild, first_is_n
              node_elem_ptr, node_elem_entry, node_cie_ptr, node_cie_entry,
              internal_force, contact_force,
              element_nodes, shape_gradient, element_area, hourglass_vector,
-             lame_lambda, shear_modulus, hourglass_coefficient, bulk_damping_beta,
+             element_lame_lambda, element_shear_modulus, hourglass_coefficient,
+             bulk_damping_beta,
              element_force, element_stress, element_strain_energy, element_damping_power,
              element_damping_energy,
              cie_nodes, cie_weight, kn0, ks0, tensile_strength, cohesion, tan_friction_angle,
@@ -158,7 +160,8 @@ def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild, first_is_n
         # 3. Internal forces.
         for e in prange(n_elements):
             _quad_force(e, position, velocity, element_nodes, shape_gradient, element_area,
-                        hourglass_vector, lame_lambda, shear_modulus, hourglass_coefficient,
+                        hourglass_vector, element_lame_lambda[e], element_shear_modulus[e],
+                        hourglass_coefficient,
                         bulk_damping_beta, element_force, element_stress,
                         element_strain_energy, element_damping_power)
             element_damping_energy[e] += element_damping_power[e] * dt
