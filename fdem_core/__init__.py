@@ -12,6 +12,7 @@ from ._numba_cache import configure_numba_cache
 configure_numba_cache()
 
 from .cohesive import CohesiveLaw, traction_separation_path
+from .membrane import Membrane, add_membranes
 from .mesh import Mesh, combine_meshes, element_edges, insert_cohesive_elements, make_mesh
 from .meshing import (mesh_disc, mesh_polygon, mesh_rectangle, polygon_area, quad_quality,
                       quality_summary, regular_polygon)
@@ -22,8 +23,9 @@ from .simulation import Simulation, SimulationError
 __version__ = "0.1.0"
 
 __all__ = [
-    "CohesiveLaw", "CohesiveParameters", "ContactParameters", "Material", "Mesh", "Simulation",
-    "SimulationError", "SolverParameters", "__version__", "combine_meshes", "element_edges",
+    "CohesiveLaw", "CohesiveParameters", "ContactParameters", "Material", "Membrane", "Mesh",
+    "Simulation", "SimulationError", "SolverParameters", "__version__", "add_membranes",
+    "combine_meshes", "element_edges",
     "insert_cohesive_elements", "make_mesh", "mesh_disc", "mesh_polygon", "mesh_rectangle",
     "parameters_from_config", "polygon_area", "quad_quality", "quality_summary",
     "regular_polygon", "traction_separation_path",

@@ -416,6 +416,15 @@ class Simulation:
         """Force (N/m) the particles exert on ``wall`` at the current step, shape (2,)."""
         return self._wall_force[wall].copy()
 
+    @property
+    def support_reaction(self) -> np.ndarray:
+        """Force (N/m) the supports exert on each node at the current step, shape (n_nodes, 2).
+
+        Non-zero only in the directions fixed by :meth:`fix_nodes`; evaluated in every step of
+        :meth:`run` (not by :meth:`evaluate`).
+        """
+        return np.where(self.fixed != 0, self._reaction_previous, 0.0)
+
     def wall_normal_force(self, wall: int) -> float:
         """Compressive normal force (N/m) carried by ``wall``."""
         return float(-self._wall_force[wall] @ self.wall_normal[wall])
