@@ -75,6 +75,20 @@ def _pair(args) -> int:
     return 0
 
 
+def _crush(args) -> int:
+    from .assembly_io import read_assembly
+    from .crushing import crushing_dataset, crushing_particle, run_crushing
+    from .run_file import write_run
+
+    config = _config(args)
+    assembly = read_assembly(args.assembly) if args.assembly is not None else None
+    particle = crushing_particle(config, assembly, args.particle)
+    result = run_crushing(config, particle, printer=print)
+    write_run(args.out, crushing_dataset(result, config, command=sys.argv))
+    print(f"wrote {args.out}")
+    return 0
+
+
 def _biaxial(args) -> int:
     from .biaxial import run_biaxial
 
@@ -111,6 +125,13 @@ def _parser() -> argparse.ArgumentParser:
                       help="compacted assembly (from 'compact')")
     pair.add_argument("--out-unbreakable", metavar="FILE", required=True,
                       help="where to write the unbreakable twin")
+    crush = command("crush", "single-particle crushing test: one breakable particle (config "
+                    "section 'crushing') between rigid platens; --out: run netCDF",
+                    _crush)
+    crush.add_argument("--assembly", metavar="FILE", help="assembly file to take the "
+                       "particle from (crushing.shape: assembly_particle)")
+    crush.add_argument("--particle", metavar="N", type=int, help="index of the particle in "
+                       "--assembly (default: the one whose centroid is nearest the box centre)")
     biaxial = command("biaxial", "consolidate an assembly to the confining pressure and shear "
                       "it between rigid platens (config sections 'biaxial', 'solver'); --out: "
                       "run netCDF, resumed from its checkpoint if one exists", _biaxial)
@@ -129,7 +150,7 @@ def _parser() -> argparse.ArgumentParser:
 
 
 # Commands whose result is a file: --out is required for them.
-_WRITES_A_FILE = ("assemble", "compact", "pair", "biaxial")
+_WRITES_A_FILE = ("assemble", "compact", "pair", "biaxial", "crush")
 
 
 def main(argv=None) -> int:
