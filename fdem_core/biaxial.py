@@ -387,8 +387,7 @@ def _new_test(assembly: AssemblyData, confining_pressure: float, config: dict) -
                              confining_pressure)
     height = box[3] - box[1]
     # Servo: gain * k * dt small against the sample stiffness (~E per unit length) and the
-    # contact dashpots; the cap lets the lateral walls follow dilation at several times the
-    # platen speed.
+    # contact dashpots.
     gain = 0.01 / (material.youngs_modulus * sim.dt)
     return BiaxialTest(
         sim=sim, assembly=assembly, confining_pressure=float(confining_pressure),
@@ -396,7 +395,9 @@ def _new_test(assembly: AssemblyData, confining_pressure: float, config: dict) -
         snapshot_strains=sorted(set(biaxial["snapshot_axial_strains"])),
         record_every=config["solver"]["record_every"],
         checkpoint_every=config["solver"]["checkpoint_every"], gain=gain,
-        speed_cap=10.0 * rate * height,
+        # Consolidation (with local damping) may run at I = 1e-2 or ten times the shear rate.
+        speed_cap=max(10.0 * rate, axial_strain_rate(1e-2, d50, material.density,
+                                                     confining_pressure)) * height,
         # The mass of a row of nodes along the wall: if every one of them touched it, the wall
         # on their contact springs would ring no faster than a node does (which the time step
         # resolves), and it is light enough to follow the rattling of the particles against it,
