@@ -215,8 +215,8 @@ class BiaxialTest:
         self.height0 = b[3] - b[1]
         self.area0 = self.height0 * (b[2] - b[0])
         self.platen_speed = self.strain_rate * self.height0
-        self.total_steps = int(math.ceil(self.final_axial_strain * self.height0
-                                         / (self.platen_speed * self.sim.dt)))
+        # Rounded like the snapshot steps, so the last snapshot falls on the last step.
+        self.total_steps = max(1, self.shear_step_of_strain(self.final_axial_strain))
         self.sim.set_wall_velocity(BOTTOM, (0.0, 0.0))
         self.sim.set_wall_velocity(TOP, (0.0, -self.platen_speed))
         self._press((LEFT, RIGHT))

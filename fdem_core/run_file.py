@@ -78,6 +78,8 @@ SNAPSHOT_VARIABLES = {
     "element_stress": (("snapshot", "element", "component"), "Pa",
                        "Cauchy stress of each element, compression positive"),
     "cie_damage": (("snapshot", "cie"), "1", "damage of each cohesive interface element"),
+    "cie_fracture_energy": (("snapshot", "cie"), "J m-1",
+                            "fracture energy dissipated by each cohesive interface element"),
     "fragment_id": (("snapshot", "element"), "1", "fragment of each element (zero-based)"),
     "contact_count": (("snapshot",), "1", "number of contacts in the snapshot"),
     "contact_body_a": (("contact",), "1", "particle of the contact's slave node"),
@@ -117,6 +119,8 @@ class Snapshot:
     element_stress : ndarray, shape (n_elements, 3)
         ``xx, yy, xy``, Pa, compression positive.
     cie_damage : ndarray, shape (n_cie,)
+    cie_fracture_energy : ndarray, shape (n_cie,)
+        J/m; their sum is the ledger's ``fracture_energy``.
     fragment_id : ndarray of int64, shape (n_elements,)
     contacts : dict of ndarray
         As :meth:`fdem_core.simulation.Simulation.contacts`.
@@ -128,6 +132,7 @@ class Snapshot:
     node_position: np.ndarray
     element_stress: np.ndarray
     cie_damage: np.ndarray
+    cie_fracture_energy: np.ndarray
     fragment_id: np.ndarray
     contacts: dict
 
@@ -139,7 +144,9 @@ def take_snapshot(sim, axial_strain: float, is_peak: bool = False) -> Snapshot:
                     # The solver's stress is tension positive; the outputs are compression
                     # positive.
                     element_stress=-sim.element_stress.copy(),
-                    cie_damage=sim.cie_damage.copy(), fragment_id=sim.fragment_id(),
+                    cie_damage=sim.cie_damage.copy(),
+                    cie_fracture_energy=sim.cie_dissipated_energy,
+                    fragment_id=sim.fragment_id(),
                     contacts={key: np.asarray(value).copy()
                               for key, value in sim.contacts().items()})
 
@@ -180,6 +187,7 @@ def _snapshot_variables(snapshots: Sequence[Snapshot], breakable: bool) -> dict:
     }
     if breakable:
         stacked["cie_damage"] = np.stack([s.cie_damage for s in snapshots])
+        stacked["cie_fracture_energy"] = np.stack([s.cie_fracture_energy for s in snapshots])
     for name, field in _CONTACT_FIELDS.items():
         stacked[name] = np.concatenate([np.asarray(s.contacts[field]) for s in snapshots])
     out = {}
