@@ -36,6 +36,7 @@ from .config import ConfigError
 from .parameters import parameters_from_config
 from .run_file import Snapshot, run_dataset, take_snapshot, write_run
 from .simulation import Simulation, SimulationError
+from .threads import configured_threads
 
 __all__ = ["BiaxialTest", "RunHealthError", "run_biaxial", "axial_strain_rate"]
 
@@ -415,6 +416,37 @@ def _progress_printer(printer, every=10.0):
     return report
 
 
+def _run_phases(test, run_id, checkpoint, label, report, start, steps_at_start,
+                max_consolidation_steps):
+    """Consolidate (unless resumed past it) and shear to the end, checkpointing on the way."""
+    sim = test.sim
+    try:
+        if test.phase == "consolidate":
+            test.consolidate(max_consolidation_steps,
+                             report=lambda line: report(f"{label}: {line}"))
+            report(f"{label}: consolidated in {test.consolidation_steps} steps; shearing at "
+                   f"{test.platen_speed:.4g} m/s for {test.total_steps} steps", force=True)
+        while True:
+            done = test.advance()
+            if done["checkpoint"] and not done["finished"]:
+                write_checkpoint(checkpoint, run_id, {"test": test})
+            if done["finished"]:
+                break
+            elapsed = time.perf_counter() - start
+            rate = (sim.step - steps_at_start) / max(elapsed, 1e-9)
+            left = (test.total_steps - test.shear_step()) / max(rate, 1e-9)
+            report(f"{label}: axial strain {test.records['axial_strain'][-1]:.4f} of "
+                   f"{test.final_axial_strain}, q = {test.records['deviatoric_stress'][-1]:.4g} "
+                   f"Pa, {rate:,.0f} steps/s, about {left / 60:.1f} min left")
+    except SimulationError as error:
+        bad = np.flatnonzero(~np.isfinite(sim.position).all(axis=1))
+        where = (f"; first non-finite node {int(bad[0])} of particle "
+                 f"{int(sim.node_body[bad[0]])}" if len(bad) else "")
+        raise RunHealthError(f"{label}: {error}{where}; the last checkpoint is kept") from error
+    except RunHealthError as error:
+        raise RunHealthError(f"{label}: {error}; the last checkpoint is kept") from error
+
+
 def run_biaxial(assembly_path: str | os.PathLike, confining_pressure: float, config: dict,
                 out: str | os.PathLike, command=None, printer=print,
                 max_consolidation_steps: int = 5_000_000) -> dict:
@@ -467,31 +499,9 @@ def run_biaxial(assembly_path: str | os.PathLike, confining_pressure: float, con
                f"dt = {sim.dt:.3e} s", force=True)
     start = time.perf_counter()
     steps_at_start = sim.step
-    try:
-        if test.phase == "consolidate":
-            test.consolidate(max_consolidation_steps,
-                             report=lambda line: report(f"{label}: {line}"))
-            report(f"{label}: consolidated in {test.consolidation_steps} steps; shearing at "
-                   f"{test.platen_speed:.4g} m/s for {test.total_steps} steps", force=True)
-        while True:
-            done = test.advance()
-            if done["checkpoint"] and not done["finished"]:
-                write_checkpoint(checkpoint, run_id, {"test": test})
-            if done["finished"]:
-                break
-            elapsed = time.perf_counter() - start
-            rate = (sim.step - steps_at_start) / max(elapsed, 1e-9)
-            left = (test.total_steps - test.shear_step()) / max(rate, 1e-9)
-            report(f"{label}: axial strain {test.records['axial_strain'][-1]:.4f} of "
-                   f"{test.final_axial_strain}, q = {test.records['deviatoric_stress'][-1]:.4g} "
-                   f"Pa, {rate:,.0f} steps/s, about {left / 60:.1f} min left")
-    except SimulationError as error:
-        bad = np.flatnonzero(~np.isfinite(sim.position).all(axis=1))
-        where = (f"; first non-finite node {int(bad[0])} of particle "
-                 f"{int(sim.node_body[bad[0]])}" if len(bad) else "")
-        raise RunHealthError(f"{label}: {error}{where}; the last checkpoint is kept") from error
-    except RunHealthError as error:
-        raise RunHealthError(f"{label}: {error}; the last checkpoint is kept") from error
+    with configured_threads(config):
+        _run_phases(test, run_id, checkpoint, label, report, start, steps_at_start,
+                    max_consolidation_steps)
 
     records = test.records
     q = np.asarray(records["deviatoric_stress"])

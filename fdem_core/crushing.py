@@ -37,7 +37,6 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-import numba
 import numpy as np
 import xarray as xr
 
@@ -47,6 +46,7 @@ from .mesh import Mesh, insert_cohesive_elements, make_mesh
 from .meshing import mesh_disc, mesh_polygon, polygon_area, regular_polygon
 from .parameters import parameters_from_config
 from .run_file import Snapshot, run_dataset, take_snapshot
+from .threads import configured_threads
 from .simulation import Simulation
 
 __all__ = ["SHAPES", "CrushingParticle", "CrushingResult", "crushing_particle", "run_crushing",
@@ -360,15 +360,9 @@ def run_crushing(config: dict, particle: CrushingParticle, printer=None,
     """
     material, cohesive, contact, solver = parameters_from_config(config)
     crushing = config["crushing"]
-    threads = config["solver"].get("threads")
-    saved_threads = numba.get_num_threads()
-    if threads is not None:
-        numba.set_num_threads(min(int(threads), numba.config.NUMBA_NUM_THREADS))
-    try:
+    with configured_threads(config):
         return _run(config, crushing, particle, material, cohesive, contact, solver, printer,
                     progress_every, n_records)
-    finally:
-        numba.set_num_threads(saved_threads)
 
 
 def _run(config, crushing, particle, material, cohesive, contact, solver, printer,
