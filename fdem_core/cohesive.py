@@ -41,6 +41,11 @@ Three numerical choices go beyond the plain formulas:
 * When a failed CIE is released, the energy it held and the work of that step are booked as
   friction dissipation, so that the CIE's ledger (stored + fracture + friction) still equals the
   work done on it by its nodal forces.
+* A fully damaged point of a CIE whose other point still holds is released on its own, with the
+  same bookkeeping, once it moves beyond the release distance: the CIE is then a hinge about its
+  other point, and a hinge swung far open has a mid-line frame that no longer tells opening from
+  compression (at half a turn the faces are collinear and the "compression" reads mm). From
+  then on the faces meet by contact, and a failed CIE with a released point is released whole.
 
 In compression the shear traction is capped by
 ``(1 - f) max(c - tn tan(phi), 0) + f mu (-tn)`` with ``f = (dm_max - dm0) / (dmf - dm0)`` the
@@ -290,7 +295,7 @@ def _cie_force(c, step, position, velocity, cie_nodes, cie_weight, kn0, ks0,
                fracture_energy_2, mixed_law, mixed_exponent, friction, damping_beta,
                release_fraction,
                point_initiated, point_damage, point_dm0, point_teff0, point_dmf, point_dm_max,
-               point_slip, point_traction, point_separation,
+               point_slip, point_traction, point_separation, point_released,
                cie_failure_step, cie_failure_mode, cie_released,
                cie_fracture_energy, cie_friction_energy, cie_elastic_energy, cie_damping_power,
                cie_force):
@@ -359,17 +364,27 @@ def _cie_force(c, step, position, velocity, cie_nodes, cie_weight, kn0, ks0,
     nx = ty
     ny = -tx
 
-    psi_total = 0.0
-    psi_old_total = 0.0
-    fracture_total = 0.0
-    friction_total = 0.0
+    # Per point k (two scalars each, no allocation in the driver's parallel loop): stored energy
+    # before and after the step, work at the old traction, fracture and friction increments,
+    # whether it is far (beyond the release distance), and its nodal force.
+    psi_old_0 = 0.0
+    psi_old_1 = 0.0
+    psi_0 = 0.0
+    psi_1 = 0.0
+    work_old_0 = 0.0
+    work_old_1 = 0.0
+    fracture_0 = 0.0
+    fracture_1 = 0.0
+    friction_0 = 0.0
+    friction_1 = 0.0
+    far_0 = False
+    far_1 = False
     damping_power = 0.0
-    work_at_old_traction = 0.0
-    any_far = False
     force_x0 = 0.0
     force_y0 = 0.0
     force_x1 = 0.0
     force_y1 = 0.0
+    any_point_released = point_released[c, 0] != 0 or point_released[c, 1] != 0
     for k in range(2):
         if k == 0:
             node_a = a0
@@ -379,10 +394,15 @@ def _cie_force(c, step, position, velocity, cie_nodes, cie_weight, kn0, ks0,
             node_b = b1
         dx = position[node_b, 0] - position[node_a, 0]
         dy = position[node_b, 1] - position[node_a, 1]
-        vx = velocity[node_b, 0] - velocity[node_a, 0]
-        vy = velocity[node_b, 1] - velocity[node_a, 1]
         delta_n = dx * nx + dy * ny
         delta_s = dx * tx + dy * ty
+        if point_released[c, k] != 0:
+            # a released point gives no force: its faces interact by contact only
+            point_separation[c, k, 0] = delta_n
+            point_separation[c, k, 1] = delta_s
+            continue
+        vx = velocity[node_b, 0] - velocity[node_a, 0]
+        vy = velocity[node_b, 1] - velocity[node_a, 1]
         rate_n = vx * nx + vy * ny
         rate_s = vx * tx + vy * ty
 
@@ -390,8 +410,8 @@ def _cie_force(c, step, position, velocity, cie_nodes, cie_weight, kn0, ks0,
         delta_s_old = point_separation[c, k, 1]
         traction_n_old = point_traction[c, k, 0]
         traction_s_old = point_traction[c, k, 1]
-        psi_old_total += _stored_energy(delta_n_old, delta_s_old, point_damage[c, k],
-                                        point_slip[c, k], k_n, k_s)
+        psi_old = _stored_energy(delta_n_old, delta_s_old, point_damage[c, k],
+                                 point_slip[c, k], k_n, k_s)
 
         (tn, ts, initiated, new_mode, damage, dm0, teff0, dmf, dm_max, slip, psi,
          fracture_increment, friction_increment) = _traction_separation(
@@ -423,35 +443,43 @@ def _cie_force(c, step, position, velocity, cie_nodes, cie_weight, kn0, ks0,
         damping_s = damping_beta * (1.0 - damage) * k_s * rate_s
         damping_power += weight * (damping_n * rate_n + damping_s * rate_s)
 
-        psi_total += psi
-        fracture_total += fracture_increment
-        friction_total += friction_increment
-        work_at_old_traction += 0.5 * (traction_n_old * (delta_n - delta_n_old)
-                                       + traction_s_old * (delta_s - delta_s_old))
-        if (abs(delta_s) > release_fraction * reference_length
-                or delta_n > release_fraction * reference_length):
-            any_far = True
-
+        work_old = 0.5 * (traction_n_old * (delta_n - delta_n_old)
+                          + traction_s_old * (delta_s - delta_s_old))
+        far = (abs(delta_s) > release_fraction * reference_length
+               or delta_n > release_fraction * reference_length)
         fx = weight * ((tn + damping_n) * nx + (ts + damping_s) * tx)
         fy = weight * ((tn + damping_n) * ny + (ts + damping_s) * ty)
         if k == 0:
+            psi_old_0 = psi_old
+            psi_0 = psi
+            work_old_0 = work_old
+            fracture_0 = fracture_increment
+            friction_0 = friction_increment
+            far_0 = far
             force_x0 = fx
             force_y0 = fy
         else:
+            psi_old_1 = psi_old
+            psi_1 = psi
+            work_old_1 = work_old
+            fracture_1 = fracture_increment
+            friction_1 = friction_increment
+            far_1 = far
             force_x1 = fx
             force_y1 = fy
 
     if cie_failure_step[c] < 0 and point_damage[c, 0] >= 1.0 and point_damage[c, 1] >= 1.0:
         cie_failure_step[c] = step
-    cie_fracture_energy[c] += weight * fracture_total
+    cie_fracture_energy[c] += weight * (fracture_0 + fracture_1)
 
-    if cie_failure_step[c] >= 0 and any_far:
+    if cie_failure_step[c] >= 0 and (far_0 or far_1 or any_point_released):
         # Released in this step: it applies no force, so the work done on it in this step is the
         # trapezoid with a zero end traction, and everything it held (the stored energy of the
         # previous step plus that work, less this step's fracture increment) is dissipated.
+        # A failed CIE with a point released earlier no longer has matching faces.
         cie_released[c] = 1
-        cie_friction_energy[c] += weight * (work_at_old_traction + psi_old_total
-                                            - fracture_total)
+        cie_friction_energy[c] += weight * ((work_old_0 + work_old_1) + (psi_old_0 + psi_old_1)
+                                            - (fracture_0 + fracture_1))
         cie_elastic_energy[c] = 0.0
         cie_damping_power[c] = 0.0
         for k in range(2):
@@ -459,8 +487,30 @@ def _cie_force(c, step, position, velocity, cie_nodes, cie_weight, kn0, ks0,
             point_traction[c, k, 1] = 0.0
         return
 
-    cie_friction_energy[c] += weight * friction_total
-    cie_elastic_energy[c] = weight * psi_total
+    # A fully damaged point whose faces have moved apart by the release distance while the other
+    # point still holds (a hinge) is released on its own, with the same bookkeeping as a whole
+    # CIE: far from its partner the mid-line frame no longer says which side is which (a hinge
+    # swung open by half a turn reads as mm of compression), so from now on its faces meet by
+    # contact, which measures penetration on the faces themselves.
+    if far_0 and point_damage[c, 0] >= 1.0 and point_released[c, 0] == 0:
+        point_released[c, 0] = 1
+        friction_0 = work_old_0 + psi_old_0 - fracture_0
+        psi_0 = 0.0
+        force_x0 = 0.0
+        force_y0 = 0.0
+        point_traction[c, 0, 0] = 0.0
+        point_traction[c, 0, 1] = 0.0
+    if far_1 and point_damage[c, 1] >= 1.0 and point_released[c, 1] == 0:
+        point_released[c, 1] = 1
+        friction_1 = work_old_1 + psi_old_1 - fracture_1
+        psi_1 = 0.0
+        force_x1 = 0.0
+        force_y1 = 0.0
+        point_traction[c, 1, 0] = 0.0
+        point_traction[c, 1, 1] = 0.0
+
+    cie_friction_energy[c] += weight * (friction_0 + friction_1)
+    cie_elastic_energy[c] = weight * (psi_0 + psi_1)
     cie_damping_power[c] = damping_power
     # f_int = dpsi/dx: +F on face B, -F on face A; corners (a0, a1, b1, b0)
     cie_force[c, 0, 0] = -force_x0
@@ -480,7 +530,7 @@ def _cohesive_forces_serial(step, position, velocity, cie_nodes, cie_weight, kn0
                             damping_beta, release_fraction,
                             point_initiated, point_damage, point_dm0, point_teff0, point_dmf,
                             point_dm_max, point_slip, point_traction, point_separation,
-                            cie_failure_step, cie_failure_mode, cie_released,
+                            point_released, cie_failure_step, cie_failure_mode, cie_released,
                             cie_fracture_energy, cie_friction_energy, cie_elastic_energy,
                             cie_damping_power, cie_force):
     """Serial loop of :func:`_cie_force` over all CIEs (for tests and small runs)."""
@@ -491,7 +541,7 @@ def _cohesive_forces_serial(step, position, velocity, cie_nodes, cie_weight, kn0
                    release_fraction,
                    point_initiated, point_damage, point_dm0, point_teff0, point_dmf,
                    point_dm_max, point_slip, point_traction, point_separation,
-                   cie_failure_step, cie_failure_mode, cie_released,
+                   point_released, cie_failure_step, cie_failure_mode, cie_released,
                    cie_fracture_energy, cie_friction_energy, cie_elastic_energy,
                    cie_damping_power, cie_force)
 
@@ -700,6 +750,11 @@ class CohesiveState:
         Last step's tractions ``(tn, ts)`` (Pa), without damping.
     point_separation : (n_cie, 2, 2) float64
         Last step's separations ``(dn, ds)`` (m), local frame.
+    point_released : (n_cie, 2) int8
+        Non-zero once the point, fully damaged, has moved beyond the release distance from its
+        partner while the CIE had not failed (a hinge about its other point); it then gives no
+        force and its faces are contact surfaces. 1 in the step it happens, 2 once the contact
+        surfaces have been refreshed (as ``cie_released``).
     cie_failure_step : (n_cie,) int64
         Step at which both points reached ``D = 1``; -1 while not failed.
     cie_failure_mode : (n_cie,) int8
@@ -728,6 +783,7 @@ class CohesiveState:
     point_slip: np.ndarray
     point_traction: np.ndarray
     point_separation: np.ndarray
+    point_released: np.ndarray
     cie_failure_step: np.ndarray
     cie_failure_mode: np.ndarray
     cie_released: np.ndarray
@@ -755,6 +811,7 @@ class CohesiveState:
             point_slip=np.zeros((n, 2)),
             point_traction=np.zeros((n, 2, 2)),
             point_separation=np.zeros((n, 2, 2)),
+            point_released=np.zeros((n, 2), dtype=np.int8),
             cie_failure_step=np.full(n, -1, dtype=np.int64),
             cie_failure_mode=np.zeros(n, dtype=np.int8),
             cie_released=np.zeros(n, dtype=np.int8),
@@ -788,6 +845,7 @@ class CohesiveState:
             "point_initiated": (np.int8, (n, 2)),
             "point_traction": (np.float64, (n, 2, 2)),
             "point_separation": (np.float64, (n, 2, 2)),
+            "point_released": (np.int8, (n, 2)),
             "cie_failure_step": (np.int64, (n,)),
             "cie_failure_mode": (np.int8, (n,)),
             "cie_released": (np.int8, (n,)),
@@ -938,9 +996,10 @@ def cohesive_forces(position, velocity, cie_nodes, cie_weight, kn0, ks0, params,
         *params.kernel_arguments(),
         state.point_initiated, state.point_damage, state.point_dm0, state.point_teff0,
         state.point_dmf, state.point_dm_max, state.point_slip, state.point_traction,
-        state.point_separation, state.cie_failure_step, state.cie_failure_mode,
-        state.cie_released, state.cie_fracture_energy, state.cie_friction_energy,
-        state.cie_elastic_energy, state.cie_damping_power, state.cie_force)
+        state.point_separation, state.point_released, state.cie_failure_step,
+        state.cie_failure_mode, state.cie_released, state.cie_fracture_energy,
+        state.cie_friction_energy, state.cie_elastic_energy, state.cie_damping_power,
+        state.cie_force)
     return state.cie_force.copy()
 
 

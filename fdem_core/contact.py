@@ -1,15 +1,16 @@
 """Penalty contact: Verlet-list broad phase on a cell grid, node-to-segment and node-to-wall pairs.
 
 Surfaces are element edges flagged *active*: the outer boundary of every body from the start,
-and both faces of a CIE once it has failed (so that fragments touch every surface but their own
-matched partner face, which the failed CIE itself still holds in compression and friction until
-it is released). Every contact node is
+and both faces of a CIE once it has failed or one of its points has been released (so that
+fragments touch every surface but their own matched partner face, which the failed CIE itself
+still holds in compression and friction until it is released). Every contact node is
 tested against every nearby active segment (two-pass node-to-segment: each surface is slave and
 master in turn, each pass at half the penalty so that two flat faces in contact see the full
 stiffness per unit length), and against every rigid wall (one pass, full penalty).
 
 Normal: linear penalty per unit contact length, kn = alpha_n E / h (Pa/m), times the slave node's
-tributary length, plus a dashpot at a fraction of critical; no tension. Tangential: an elastic
+tributary length (the one it had when the contact started, for as long as the contact lasts),
+plus a dashpot at a fraction of critical; no tension. Tangential: an elastic
 spring kt = alpha_t E / h with a Coulomb limit mu fn, its force carried from step to step.
 Energies: stored 0.5 kn l g^2 + 0.5 ft^2/(kt l); friction dissipation is the energy removed
 when ft is capped, or lost when a contact ends.
@@ -45,10 +46,14 @@ def _build_candidates(position, contact_nodes, seg_nodes, seg_element, active_se
                       cie_released, margin, pair_node, pair_seg):
     """Find (contact node, active segment) pairs closer than ``margin``; linear time.
 
-    Excluded pairs: a node of the segment's own element, and a node that is a twin of one of
-    the segment's end nodes (glued to it by CIEs, e.g. at a body's boundary next to an internal
-    edge) -- unless the segment is a face of a *released* CIE next to the node's element, whose
-    faces interact by contact only.
+    Excluded pairs: a node of the segment's own element, and a node that shares its
+    ``node_origin`` id with one of the segment's end nodes -- unless the segment is a face of a
+    *released* CIE next to the node's element, whose faces interact by contact only. The
+    simulation passes as ``node_origin`` the *glue group* of each node (twins held together by
+    CIE points that still act, :meth:`fdem_core.Simulation._glue_groups`), not the mesh's node
+    origin: a twin glued to a segment's end sits on it, but once the CIEs between them have
+    let go, a node of one fragment must not pass unseen through the faces of another fragment
+    that ends at their former common vertex.
 
     Nodes are binned into a uniform cell grid whose cell is at least the longest active
     segment; each segment visits the cells its margin-expanded bounding box covers.
@@ -220,6 +225,22 @@ def _friction_dissipation(ft_old, ft_new, slide, kt):
 
 
 @njit(cache=True)
+def _contact_length(held, tributary):
+    """Contact length (m) that sets a contact's penalties: the one it started with, if ongoing.
+
+    A node's tributary length grows when the faces of a CIE next to it become contact surfaces.
+    Applied at once to a contact in progress, the new length would scale its stiffness, and so
+    its stored energy ``0.5 kn g^2 + 0.5 ft^2 / kt``, with no work done (a platen contact gained
+    70 % of its energy in one step that way). So a contact keeps the length it started with
+    (``held`` > 0) until it ends, when its stored energy is zero or booked as dissipated, and the
+    next contact of the node starts with the current tributary length.
+    """
+    if held > 0.0:
+        return held
+    return tributary
+
+
+@njit(cache=True)
 def _inside_element(x, y, element, element_nodes, position):
     """Whether point (x, y) lies inside (or on) the counter-clockwise quad ``element``."""
     for k in range(4):
@@ -282,7 +303,8 @@ def _segment_contact(i, dt, position, velocity, mass, contact_nodes, node_tribut
 
     Per candidate pair ``p`` writes: ``pair_state[p]`` (1 active, 0 not), ``pair_force[p]``
     (force on the slave node, N/m; the master nodes get ``-(1-xi)`` and ``-xi`` of it),
-    ``pair_xi``, ``pair_gap``, the new tangential force ``pair_ft_new`` (N/m, along the master
+    ``pair_xi``, ``pair_gap``, the new contact history ``pair_ft_new`` (column 0 the tangential
+    force, N/m, along the master
     tangent), ``pair_energy`` (stored, J/m) and ``pair_dissipation`` (friction and dashpot energy
     dissipated this step, J/m, split as [friction, damping] in columns 0 and 1).
     Only one segment per (slave node, master body) is active; for contacts inside one body
@@ -320,7 +342,8 @@ def _segment_contact(i, dt, position, velocity, mass, contact_nodes, node_tribut
         pair_state[p] = 1 if penetrating else 0
     # Pass 2: one active pair per group; tangential history moves with the group.
     for p in range(start, stop):
-        pair_ft_new[p] = 0.0
+        pair_ft_new[p, 0] = 0.0
+        pair_ft_new[p, 1] = 0.0
         pair_force[p, 0] = 0.0
         pair_force[p, 1] = 0.0
         pair_energy[p] = 0.0
@@ -340,6 +363,7 @@ def _segment_contact(i, dt, position, velocity, mass, contact_nodes, node_tribut
         if not first:
             continue
         ft_history = 0.0
+        length_history = 0.0
         chosen = -1
         best_facing = 2.0
         for q in range(p, stop):
@@ -347,7 +371,8 @@ def _segment_contact(i, dt, position, velocity, mass, contact_nodes, node_tribut
             gq = _master_group(sq, node_body[node], seg_body, seg_element)
             if gq != group:
                 continue
-            ft_history += pair_ft_old[q]
+            ft_history += pair_ft_old[q, 0]
+            length_history += pair_ft_old[q, 1]
             if pair_state[q] == 1:
                 facing = _facing(q, position, pair_seg, seg_nodes, normal_x, normal_y)
                 if (chosen < 0 or facing < best_facing - 1e-9
@@ -361,7 +386,7 @@ def _segment_contact(i, dt, position, velocity, mass, contact_nodes, node_tribut
                 pair_state[q] = 0
         # The slave's element size sets the penalty, so a pair keeps its stiffness when the
         # active segment changes. Two-pass: each pass carries half the penalty per unit length.
-        length = node_tributary[node]
+        length = _contact_length(length_history, node_tributary[node])
         kn = 0.5 * normal_penalty / node_size[node] * length
         kt = 0.5 * tangential_penalty / node_size[node] * length
         if chosen < 0:
@@ -399,7 +424,8 @@ def _segment_contact(i, dt, position, velocity, mass, contact_nodes, node_tribut
             ft = limit if ft_trial > 0.0 else -limit
         pair_dissipation[chosen, 0] += _friction_dissipation(ft_history, ft, slide_rate * dt, kt)
         pair_dissipation[chosen, 1] += -fn_damping * gap_rate * dt
-        pair_ft_new[chosen] = ft
+        pair_ft_new[chosen, 0] = ft
+        pair_ft_new[chosen, 1] = length
         pair_force[chosen, 0] = fn * nx + ft * tx
         pair_force[chosen, 1] = fn * ny + ft * ty
         pair_energy[chosen] = 0.5 * kn * gap * gap + 0.5 * ft * ft / kt
@@ -415,13 +441,14 @@ def _wall_contact(i, dt, position, velocity, mass, contact_nodes, node_tributary
     A wall is the line through ``wall_point[w]`` with unit normal ``wall_normal[w]`` pointing
     into the sample; a node with negative gap ``(x - p) . n`` penetrates it. Writes, per wall,
     the force on the node (N/m), the stored energy (J/m) and the dissipation [friction, damping]
-    (J/m) of this step; ``wall_ft_new`` is the tangential force along ``t = (-n_y, n_x)``.
+    (J/m) of this step; ``wall_ft_new[i, w]`` is the new history: the tangential force along
+    ``t = (-n_y, n_x)`` (N/m) and the contact length of an ongoing contact (m, 0 when there is
+    none, :func:`_contact_length`), read from ``wall_ft_old`` in the next step.
     """
     node = contact_nodes[i]
-    length = node_tributary[node]
     h = node_size[node]
-    kn = normal_penalty / h * length
-    kt = tangential_penalty / h * length
+    normal_per_length = normal_penalty / h
+    tangential_per_length = tangential_penalty / h
     for w in range(wall_point.shape[0]):
         nx = wall_normal[w, 0]
         ny = wall_normal[w, 1]
@@ -434,12 +461,18 @@ def _wall_contact(i, dt, position, velocity, mass, contact_nodes, node_tributary
         wall_node_energy[i, w] = 0.0
         wall_node_dissipation[i, w, 0] = 0.0
         wall_node_dissipation[i, w, 1] = 0.0
-        wall_ft_new[i, w] = 0.0
-        ft_history = wall_ft_old[i, w]
+        wall_ft_new[i, w, 0] = 0.0
+        wall_ft_new[i, w, 1] = 0.0
+        ft_history = wall_ft_old[i, w, 0]
+        length = _contact_length(wall_ft_old[i, w, 1], node_tributary[node])
         if gap >= 0.0:
             if ft_history != 0.0:
+                kt = tangential_per_length * length
                 wall_node_dissipation[i, w, 0] = 0.5 * ft_history * ft_history / kt
             continue
+        wall_ft_new[i, w, 1] = length
+        kn = normal_per_length * length
+        kt = tangential_per_length * length
         vrx = velocity[node, 0] - wall_velocity[w, 0]
         vry = velocity[node, 1] - wall_velocity[w, 1]
         gap_rate = vrx * nx + vry * ny
@@ -456,7 +489,7 @@ def _wall_contact(i, dt, position, velocity, mass, contact_nodes, node_tributary
             ft = limit if ft_trial > 0.0 else -limit
         wall_node_dissipation[i, w, 0] = _friction_dissipation(ft_history, ft, slide_rate * dt, kt)
         wall_node_dissipation[i, w, 1] = -fn_damping * gap_rate * dt
-        wall_ft_new[i, w] = ft
+        wall_ft_new[i, w, 0] = ft
         wall_node_force[i, w, 0] = fn * nx + ft * tx
         wall_node_force[i, w, 1] = fn * ny + ft * ty
         wall_node_energy[i, w] = 0.5 * kn * gap * gap + 0.5 * ft * ft / kt

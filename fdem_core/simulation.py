@@ -287,6 +287,7 @@ class Simulation:
                            for i, node in enumerate(old_nodes)}
             old_wall_results = {name: getattr(self, name).copy() for name in _WALL_RESULTS}
 
+        self._node_glue = self._glue_groups()
         self.active_segments = np.flatnonzero(self.seg_active).astype(np.int64)
         self.node_tributary = segment_tributary_lengths(self.mesh.reference_position,
                                                         self.seg_nodes, self.seg_active, n)
@@ -304,7 +305,7 @@ class Simulation:
         self._verlet_margin = self.solver.verlet_margin * float(self.node_size.min())
         pair_node, pair_seg = build_candidate_pairs(
             self.position, self._contact_nodes, self.seg_nodes, self.seg_element,
-            self.active_segments, self.mesh.element_nodes, self.mesh.node_origin,
+            self.active_segments, self.mesh.element_nodes, self._node_glue,
             self._verlet_margin, node_element=self._node_element, edge_cie=self._edge_cie,
             cie_elements=self.mesh.cie_elements, cie_released=self.cie_state.cie_released)
         count = len(pair_node)
@@ -317,7 +318,7 @@ class Simulation:
             where = np.searchsorted(old_keys, new_keys)
             where = np.minimum(where, old_count - 1)
             match = old_keys[where] == new_keys
-            self._pair_ft_old[:count] = np.where(match, old_ft[where], 0.0)
+            self._pair_ft_old[:count] = np.where(match[:, None], old_ft[where], 0.0)
             for name, values in old_results.items():
                 kept = values[where]
                 kept[~match] = 0
@@ -326,11 +327,13 @@ class Simulation:
         np.cumsum(np.bincount(pair_node, minlength=k), out=self._pair_start[1:])
         self._build_position = self.position[self._contact_nodes].copy()
         n_walls = len(self.wall_point)
-        self._wall_ft_old = np.zeros((k, n_walls))
+        # Wall contact history of each contact node and wall: the tangential force (N/m) and
+        # the contact length of an ongoing contact (m, 0: none; see contact._contact_length).
+        self._wall_ft_old = np.zeros((k, n_walls, 2))
         for i, node in enumerate(self._contact_nodes):
             if int(node) in old_wall_ft and old_wall_ft[int(node)].shape[0] == n_walls:
                 self._wall_ft_old[i] = old_wall_ft[int(node)]
-        self._wall_ft_new = np.zeros((k, n_walls))
+        self._wall_ft_new = np.zeros((k, n_walls, 2))
         self._wall_node_force = np.zeros((k, n_walls, 2))
         self._wall_node_energy = np.zeros((k, n_walls))
         self._wall_node_dissipation = np.zeros((k, n_walls, 2))
@@ -341,6 +344,35 @@ class Simulation:
             kept = source >= 0
             for name, values in old_wall_results.items():
                 getattr(self, name)[kept] = values[source[kept]]
+
+    def _glue_groups(self) -> np.ndarray:
+        """Group of every node: nodes held together by CIE points that still act share one.
+
+        Two twin nodes are linked while the CIE point between them acts (not released, whole
+        or at that point); a group is a connected set of links, so the twins of a vertex stay in
+        one group while the elements around it hold together, and split as the CIEs between them
+        let go. The contact search excludes a node from the segments whose end nodes are in its
+        group (:func:`fdem_core.contact._build_candidates`, which compares these ids where it
+        used to compare node origins): a twin glued to the end of a segment sits on it, but a
+        node of a fragment that has come apart, although a twin by origin of the segment's
+        end, must not pass through it. Without CIEs the groups are the node origins.
+
+        Returns
+        -------
+        ndarray of int64, shape (n_nodes,)
+        """
+        mesh = self.mesh
+        if mesh.n_cie == 0:
+            return mesh.node_origin.astype(np.int64)
+        st = self.cie_state
+        held = (st.cie_released == 0)[:, None] & (st.point_released == 0)
+        cn = mesh.cie_nodes
+        a = np.concatenate([cn[held[:, 0], 0], cn[held[:, 1], 1]])
+        b = np.concatenate([cn[held[:, 0], 3], cn[held[:, 1], 2]])
+        n = mesh.n_nodes
+        graph = coo_matrix((np.ones(len(a)), (a, b)), shape=(n, n))
+        _, labels = connected_components(graph, directed=False)
+        return labels.astype(np.int64)
 
     def _allocate_pairs(self, capacity: int):
         capacity = max(int(capacity), 1)
@@ -355,8 +387,9 @@ class Simulation:
             setattr(self, name, new)
         grow("_pair_node", capacity, np.int64)
         grow("_pair_seg", capacity, np.int64)
-        grow("_pair_ft_old", capacity, np.float64)
-        self._pair_ft_new = np.zeros(capacity)
+        # history of each pair: tangential force (N/m), contact length of an ongoing contact (m)
+        grow("_pair_ft_old", (capacity, 2), np.float64)
+        self._pair_ft_new = np.zeros((capacity, 2))
         self._pair_force = np.zeros((capacity, 2))
         self._pair_xi = np.zeros(capacity)
         self._pair_gap = np.zeros(capacity)
@@ -405,7 +438,7 @@ class Simulation:
         self._wall_force_previous = np.vstack([self._wall_force_previous, np.zeros(2)])
         self._wall_work = np.append(self._wall_work, 0.0)
         k = len(self._contact_nodes)
-        self._wall_ft_old = np.hstack([self._wall_ft_old, np.zeros((k, 1))])
+        self._wall_ft_old = np.concatenate([self._wall_ft_old, np.zeros((k, 1, 2))], axis=1)
         self._wall_ft_new = np.zeros_like(self._wall_ft_old)
         self._wall_node_force = np.zeros((k, len(self.wall_point), 2))
         self._wall_node_energy = np.zeros((k, len(self.wall_point)))
@@ -615,12 +648,13 @@ class Simulation:
                 law.release_fraction,
                 st.point_initiated, st.point_damage, st.point_dm0, st.point_teff0,
                 st.point_dmf, st.point_dm_max, st.point_slip, st.point_traction,
-                st.point_separation, st.cie_failure_step, st.cie_failure_mode,
+                st.point_separation, st.point_released, st.cie_failure_step,
+                st.cie_failure_mode,
                 st.cie_released, st.cie_fracture_energy, st.cie_friction_energy,
                 st.cie_elastic_energy, st.cie_damping_power, self._cie_damping_energy,
                 st.cie_force,
                 self._contact_nodes, self.node_tributary, self.node_size, self.node_body,
-                self.mesh.node_origin, self._node_element, self._node_seg_ptr, self._node_seg,
+                self._node_glue, self._node_element, self._node_seg_ptr, self._node_seg,
                 self._edge_cie,
                 self.mesh.cie_elements, self.seg_nodes, self.seg_element, self.seg_body,
                 self.seg_size, self.active_segments,
@@ -651,9 +685,12 @@ class Simulation:
                 continue
             first_is_new = True
             if status == _solver.STATUS_SURFACES_CHANGED:
-                # Faces of failed CIEs are contact surfaces; 2 marks a release already seen.
-                self.seg_active[self.mesh.cie_edges[self.cie_failed].ravel()] = 1
+                # Faces of failed CIEs, and of CIEs with a released point, are contact
+                # surfaces; 2 marks a release already seen.
+                opened = self.cie_failed | st.point_released.any(axis=1)
+                self.seg_active[self.mesh.cie_edges[opened].ravel()] = 1
                 st.cie_released[st.cie_released == 1] = 2
+                st.point_released[st.point_released == 1] = 2
                 self._refresh_contact_surfaces()
                 skip_first_move = False
                 continue

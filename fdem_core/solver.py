@@ -38,15 +38,18 @@ LEDGER_NAMES = ("external_work", "strain_energy", "cohesive_energy", "contact_en
 
 @njit(cache=True)
 def _transfer_history(old_node, old_seg, old_ft, n_old, new_node, new_seg, new_ft, n_new):
-    """Carry tangential forces from the old pair list to the new one (both sorted by key)."""
+    """Carry the pair history (tangential force, contact length; shape (n, 2)) from the old pair
+    list to the new one (both sorted by key); pairs not in the old list start from 0."""
     j = 0
     for p in range(n_new):
-        new_ft[p] = 0.0
+        new_ft[p, 0] = 0.0
+        new_ft[p, 1] = 0.0
         while j < n_old and (old_node[j] < new_node[p] or
                              (old_node[j] == new_node[p] and old_seg[j] < new_seg[p])):
             j += 1
         if j < n_old and old_node[j] == new_node[p] and old_seg[j] == new_seg[p]:
-            new_ft[p] = old_ft[j]
+            new_ft[p, 0] = old_ft[j, 0]
+            new_ft[p, 1] = old_ft[j, 1]
 
 
 @njit(parallel=True, cache=True)
@@ -64,7 +67,7 @@ def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild, first_is_n
              fracture_energy_1, fracture_energy_2, mixed_law, mixed_exponent, cie_friction,
              cie_damping_beta, release_fraction,
              point_initiated, point_damage, point_dm0, point_teff0, point_dmf, point_dm_max,
-             point_slip, point_traction, point_separation,
+             point_slip, point_traction, point_separation, point_released,
              cie_failure_step, cie_failure_mode, cie_released,
              cie_fracture_energy, cie_friction_energy, cie_elastic_energy, cie_damping_power,
              cie_damping_energy, cie_force,
@@ -146,7 +149,8 @@ def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild, first_is_n
             for p in range(count):
                 pair_node[p] = new_node[p]
                 pair_seg[p] = new_seg[p]
-                pair_ft_old[p] = pair_ft_new[p]
+                pair_ft_old[p, 0] = pair_ft_new[p, 0]
+                pair_ft_old[p, 1] = pair_ft_new[p, 1]
             pair_count[0] = count
             for i in range(n_contact + 1):
                 pair_start[i] = 0
@@ -172,7 +176,7 @@ def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild, first_is_n
                        cie_damping_beta, release_fraction,
                        point_initiated, point_damage, point_dm0, point_teff0, point_dmf,
                        point_dm_max, point_slip, point_traction, point_separation,
-                       cie_failure_step, cie_failure_mode, cie_released,
+                       point_released, cie_failure_step, cie_failure_mode, cie_released,
                        cie_fracture_energy, cie_friction_energy, cie_elastic_energy,
                        cie_damping_power, cie_force)
             cie_damping_energy[c] += cie_damping_power[c] * dt
@@ -213,7 +217,8 @@ def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild, first_is_n
                 node_contact_dissipation[node, 0] += wall_node_dissipation[i, w, 0]
                 node_contact_dissipation[node, 1] += wall_node_dissipation[i, w, 1]
         for p in range(max(pair_count[0], 0)):
-            pair_ft_old[p] = pair_ft_new[p]
+            pair_ft_old[p, 0] = pair_ft_new[p, 0]
+            pair_ft_old[p, 1] = pair_ft_new[p, 1]
             if pair_state[p] == 1:
                 s = pair_seg[p]
                 node = contact_nodes[pair_node[p]]
@@ -233,7 +238,8 @@ def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild, first_is_n
         for i in range(n_contact):
             node = contact_nodes[i]
             for w in range(n_walls):
-                wall_ft_old[i, w] = wall_ft_new[i, w]
+                wall_ft_old[i, w, 0] = wall_ft_new[i, w, 0]
+                wall_ft_old[i, w, 1] = wall_ft_new[i, w, 1]
                 for d in range(2):
                     contact_force[node, d] += wall_node_force[i, w, d]
                     wall_force[w, d] -= wall_node_force[i, w, d]
@@ -304,10 +310,12 @@ def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild, first_is_n
                 finite = False
         if not finite:
             return STATUS_NOT_FINITE, k + 1, 0
-        # A CIE that failed or was released in this step changes the contact surfaces.
+        # A CIE that failed or was released (whole or at one point) in this step changes the
+        # contact surfaces.
         changed = False
         for c in range(n_cie):
-            if cie_failure_step[c] == step or cie_released[c] == 1:
+            if (cie_failure_step[c] == step or cie_released[c] == 1
+                    or point_released[c, 0] == 1 or point_released[c, 1] == 1):
                 changed = True
         if changed:
             return STATUS_SURFACES_CHANGED, k + 1, 0

@@ -39,36 +39,46 @@ def test_wall_contact_matches_reference():
     point = rng.uniform(-2e-5, 2e-5, (n_walls, 2))
     wall_velocity = rng.normal(0, 0.1, (n_walls, 2))
     friction = np.array([0.0, 0.3, 0.8])
+    # history: the tangential force and the length an ongoing contact started with (0: none
+    # held, the tributary length applies)
     ft_old = rng.normal(0, 5.0, (n, n_walls))
-    ft_new = np.zeros((n, n_walls))
+    held = np.where(rng.random((n, n_walls)) < 0.5, rng.uniform(5e-4, 2e-3, (n, n_walls)), 0.0)
+    history = np.stack([ft_old, held], axis=2)
+    history_new = np.zeros((n, n_walls, 2))
     force = np.zeros((n, n_walls, 2))
     energy = np.zeros((n, n_walls))
     dissipation = np.zeros((n, n_walls, 2))
     for i in range(n):
         _wall_contact(i, DT, position, velocity, mass, contact_nodes, tributary, size, point,
-                      normal, wall_velocity, friction, KN, KT, ZETA, ft_old, ft_new, force,
-                      energy, dissipation)
+                      normal, wall_velocity, friction, KN, KT, ZETA, history, history_new,
+                      force, energy, dissipation)
+    ft_new = history_new[:, :, 0]
+    length = history_new[:, :, 1]
     touching = 0
     for i in range(n):
         for w in range(n_walls):
             nrm = normal[w]
             tan = np.array([-nrm[1], nrm[0]])
             gap = (position[i] - point[w]) @ nrm
-            kt = KT / size[i] * tributary[i]
+            used = held[i, w] if held[i, w] > 0 else tributary[i]
+            kt = KT / size[i] * used
             if gap >= 0:
+                assert length[i, w] == 0.0
                 assert np.all(force[i, w] == 0) and energy[i, w] == 0
                 assert np.isclose(dissipation[i, w, 0], 0.5 * ft_old[i, w] ** 2 / kt)
                 continue
             touching += 1
+            assert length[i, w] == used
             rel = velocity[i] - wall_velocity[w]
             fn, ft, e, fr, dmp = _reference_force(gap, rel @ nrm, rel @ tan, ft_old[i, w],
-                                                  tributary[i], size[i], mass[i], friction[w],
+                                                  used, size[i], mass[i], friction[w],
                                                   half=False)
             np.testing.assert_allclose(force[i, w], fn * nrm + ft * tan, rtol=1e-12, atol=1e-9)
             np.testing.assert_allclose(ft_new[i, w], ft, rtol=1e-12, atol=1e-12)
             np.testing.assert_allclose(energy[i, w], e, rtol=1e-12)
             np.testing.assert_allclose(dissipation[i, w], [fr, dmp], rtol=1e-9, atol=1e-18)
     assert 10 < touching < n * n_walls
+    assert 0 < np.sum((held > 0) & (length > 0)) < touching  # both kinds of length were used
 
 
 def test_segment_contact_matches_reference():
@@ -112,7 +122,12 @@ def test_segment_contact_matches_reference():
         pair_seg = np.arange(4, dtype=np.int64)
         ft_old = np.zeros(4)
         ft_old[rng.integers(4)] = rng.normal(0, 2.0)  # history of the group, on any pair
-        ft_new = np.zeros(4)
+        # the group's contact length, held on one pair when a contact is ongoing
+        held = np.zeros(4)
+        if trial % 2:
+            held[rng.integers(4)] = rng.uniform(5e-4, 2e-3)
+        history = np.stack([ft_old, held], axis=1)
+        history_new = np.full((4, 2), np.nan)
         force = np.zeros((4, 2))
         xi = np.zeros(4)
         gap = np.zeros(4)
@@ -122,8 +137,9 @@ def test_segment_contact_matches_reference():
         _segment_contact(0, DT, position, velocity, mass, contact_nodes, tributary, size,
                          node_body, node_seg_ptr, node_seg, pair_start, pair_seg, seg_nodes,
                          seg_element,
-                         element_nodes, seg_body, seg_size, KN, KT, MU, ZETA, ft_old, ft_new,
-                         force, xi, gap, state, energy, dissipation)
+                         element_nodes, seg_body, seg_size, KN, KT, MU, ZETA, history,
+                         history_new, force, xi, gap, state, energy, dissipation)
+        length = history_new[:, 1]
         # reference: inside the quad? then the least deeply penetrated edge carries the contact
         gaps, xis, tangents = [], [], []
         for a, b in seg_nodes[:4]:
@@ -135,14 +151,16 @@ def test_segment_contact_matches_reference():
         gaps = np.array(gaps)
         inside = np.all(gaps <= 0)
         eligible = inside & (gaps > -0.5e-3) & (np.array(xis) >= 0) & (np.array(xis) <= 1)
+        used = held.sum() if held.sum() > 0 else 1e-3
         if not eligible.any():
-            assert not state.any() and np.all(force == 0)
+            assert not state.any() and np.all(force == 0) and np.all(length == 0)
             continue
         # the entered face most squarely opposed to the slave's outward normal (ties: shallowest)
         facing = np.array([np.array([t[1], -t[0]]) @ outward for t in tangents])
         order = sorted(np.flatnonzero(eligible), key=lambda k: (round(facing[k], 9), -gaps[k]))
         chosen = int(order[0])
         assert state.tolist() == [int(k == chosen) for k in range(4)]
+        assert length.tolist() == [used if k == chosen else 0.0 for k in range(4)]
         a, b = seg_nodes[chosen]
         t = tangents[chosen]
         n = np.array([t[1], -t[0]])
@@ -151,9 +169,11 @@ def test_segment_contact_matches_reference():
         master_mass = (1 - s) * mass[a] + s * mass[b]
         m_eff = mass[4] * master_mass / (mass[4] + master_mass)
         fn, ft, e, fr, dmp = _reference_force(gaps[chosen], rel @ n, rel @ t, ft_old.sum(),
-                                              1e-3, 1e-3, m_eff, MU, half=True)
+                                              used, 1e-3, m_eff, MU, half=True)
         np.testing.assert_allclose(force[chosen], fn * n + ft * t, rtol=1e-10, atol=1e-9)
         np.testing.assert_allclose(energy[chosen], e, rtol=1e-10)
         np.testing.assert_allclose(dissipation[chosen], [fr, dmp], rtol=1e-8, atol=1e-15)
+        np.testing.assert_allclose(history_new[chosen, 0], ft, rtol=1e-10, atol=1e-12)
+        assert np.all(history_new[np.arange(4) != chosen] == 0.0)
         checked += 1
     assert checked > 30
