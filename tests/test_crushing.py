@@ -225,6 +225,24 @@ def test_fracture_energy_and_energy_balance(disc_run, strength_series):
     assert np.max(np.abs(ds.energy_balance_error.values)) < 0.02 * work.max()
 
 
+def test_crushed_to_fragments_the_ledger_balances():
+    """The default disc at 10 elements per diameter crushed through 1.5 mm, to many fragments.
+
+    Its CIEs fail one point at a time (hinges), its fragments tumble and meet again at the
+    vertices they shared, and CIEs fail under the platens: the three ways energy used to be
+    created (peak 3889 kN/m, an energy balance error of 7000 times the external work). The
+    error must stay within 2 % of the external work (1.4 % measured, from many small impacts of
+    flying fragments against each other).
+    """
+    config = load_config(overrides={"crushing": {"elements_per_diameter": 10}})
+    result = run_crushing(config, crushing_particle(config))
+    work = result.records["external_work"]
+    error = result.records["energy_balance_error"]
+    assert result.records["broken_cie"][-1] > 20 and result.records["n_fragments"][-1] > 3
+    assert work.max() > 0
+    assert np.max(np.abs(error)) < 0.02 * work.max()
+
+
 @pytest.mark.xfail(strict=True, reason="a CIE whose mode mix changes while it softens "
                    "dissipates 1/2 int e dD, not Gc(B0) L: in a crushed disc some fall below "
                    "GI L or above GII L (see test_fracture_energy_and_energy_balance)")
