@@ -1,12 +1,16 @@
 """The biaxial (plane-strain) test of one assembly at one confining pressure (DESIGN §1 step 5, §4).
 
 1. *Consolidation*: the four rigid walls are servo-controlled to the confining pressure σ3 (each
-   to σ3 times its current length) until every wall carries σ3 within 1 % with the assembly at
-   rest (kinetic energy below 1e-4 of the stored elastic energy).
-2. *Shear*: the bottom platen stands, the top platen moves down at the constant speed that the
-   inertial number sets, ``I = (strain rate) d50 sqrt(rho / σ3)``, to ``final_axial_strain``,
-   while the lateral walls stay servo-controlled to σ3 times the current height. Strains are
-   measured from the start of shear (H0, A0).
+   to σ3 times its current length), with Cundall's local damping as in any preparation, until
+   every wall carries σ3 within 1 % with the assembly at rest (kinetic energy below 1e-4 of the
+   stored elastic energy).
+2. *Shear*, with the configured damping: the bottom platen stands, the top platen moves down at
+   the constant speed that the inertial number sets, ``I = (strain rate) d50 sqrt(rho / σ3)``,
+   to ``final_axial_strain``, while each lateral wall is pushed by σ3 times the current height
+   as a rigid wall with mass (:meth:`~fdem_core.simulation.Simulation.set_wall_pressure`), so
+   it carries σ3 on average however fast the sample dilates. Strains are measured from the
+   start of shear (H0, A0); ``sigma_3`` is the lateral walls' mean force over each record
+   interval, ``sigma_1`` the platens' mean force at the record, each over the current length.
 
 Records every ``solver.record_every`` steps of shear (DESIGN §5 names), snapshots at
 ``biaxial.snapshot_axial_strains`` and at the peak deviatoric stress, a checkpoint every
