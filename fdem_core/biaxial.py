@@ -35,18 +35,16 @@ import numpy as np
 from .assembly_io import AssemblyData, read_assembly
 from .checkpoint import (checkpoint_path, file_digest, fingerprint, read_checkpoint,
                          write_checkpoint)
-from .compaction import solid_area
+from .compaction import BOTTOM, LEFT, RIGHT, TOP, add_box_walls, solid_area, walls_box
 from .config import ConfigError
 from .parameters import parameters_from_config
-from .run_file import Snapshot, run_dataset, take_snapshot, write_run
+from .run_file import (Snapshot, breakage_and_energy, run_dataset, stored_energy,
+                       take_snapshot, write_run)
 from .simulation import Simulation, SimulationError
 from .threads import configured_threads
 
 __all__ = ["BiaxialTest", "RunHealthError", "run_biaxial", "axial_strain_rate"]
 
-# Wall order and inward normals.
-BOTTOM, TOP, LEFT, RIGHT = 0, 1, 2, 3
-_NORMALS = ((0.0, 1.0), (0.0, -1.0), (1.0, 0.0), (-1.0, 0.0))
 # Servo targets are refreshed every this many steps (and at every record).
 _CONTROL_EVERY = 100
 # Cundall's local damping coefficient during consolidation.
@@ -120,8 +118,7 @@ class BiaxialTest:
     # ---------------------------------------------------------------- geometry and forces
     def box(self) -> np.ndarray:
         """``(x_min, y_min, x_max, y_max)`` of the walls (m)."""
-        p = self.sim.wall_point
-        return np.array([p[LEFT, 0], p[BOTTOM, 1], p[RIGHT, 0], p[TOP, 1]])
+        return walls_box(self.sim)
 
     def stresses(self):
         """sigma_1 (platen forces over the width) and sigma_3 (lateral forces over the height)."""
@@ -181,7 +178,7 @@ class BiaxialTest:
 
     def kinetic_ratio(self) -> float:
         ledger = self.sim.energy()
-        stored = ledger["strain_energy"] + ledger["cohesive_energy"] + ledger["contact_energy"]
+        stored = stored_energy(ledger)
         return ledger["kinetic_energy"] / stored if stored > 0 else math.inf
 
     # ---------------------------------------------------------------- phases
@@ -277,8 +274,8 @@ class BiaxialTest:
         self.last_record_speed = [self._wall_speed(LEFT), self._wall_speed(RIGHT)]
         area = width * height
         solid = solid_area(sim.position, sim.mesh.element_nodes)
-        ledger = sim.energy()
-        stored = ledger["strain_energy"] + ledger["cohesive_energy"] + ledger["contact_energy"]
+        values, ledger = breakage_and_energy(sim)
+        stored = stored_energy(ledger)
         contacts = sim.contacts()
         particle_pairs = (contacts["body_b"] >= 0) & (contacts["body_a"] != contacts["body_b"])
         pairs = np.unique(np.sort(np.stack([contacts["body_a"][particle_pairs],
@@ -291,9 +288,8 @@ class BiaxialTest:
                                     axis=1) / sim.dt
         mean_contact = float(np.mean(np.abs(contacts["normal_force"]))) if len(
             contacts["normal_force"]) else 0.0
-        modes = sim.cie_failure_mode[sim.cie_failed] if sim.mesh.n_cie else np.zeros(0)
         q = sigma_1 - sigma_3
-        values = {
+        values.update({
             "step": sim.step, "time": sim.time,
             "axial_strain": (self.height0 - height) / self.height0,
             "volumetric_strain": (self.area0 - area) / self.area0,
@@ -304,17 +300,10 @@ class BiaxialTest:
             else 0.0,
             "void_ratio": (area - solid) / solid,
             "coordination_number": 2.0 * len(pairs) / n_particles,
-            "broken_cie": int(len(modes)), "broken_cie_tensile": int(np.sum(modes == 1)),
-            "broken_cie_shear": int(np.sum(modes == 2)),
-            "n_fragments": int(sim.fragment_id().max() + 1),
             "kinetic_energy_ratio": ledger["kinetic_energy"] / stored if stored > 0 else 0.0,
             "unbalanced_force_ratio": (float(np.mean(unbalanced)) / mean_contact
                                        if mean_contact > 0 else 0.0),
-        }
-        for name in ("external_work", "strain_energy", "cohesive_energy", "contact_energy",
-                     "fracture_energy", "friction_energy", "damping_energy", "kinetic_energy",
-                     "energy_balance_error"):
-            values[name] = ledger[name]
+        })
         for name in _RECORD_NAMES:
             self.records[name].append(values[name])
         if q > self.peak_q:
@@ -383,9 +372,7 @@ def _new_test(assembly: AssemblyData, confining_pressure: float, config: dict) -
     material, cohesive, contact, solver = parameters_from_config(config)
     sim = Simulation(assembly.mesh, material, cohesive, contact, solver)
     box = assembly.box
-    points = ((0.0, box[1]), (0.0, box[3]), (box[0], 0.0), (box[2], 0.0))
-    for point, normal in zip(points, _NORMALS):
-        sim.add_wall(point, normal, friction=contact.wall_friction)
+    add_box_walls(sim, box, friction=contact.wall_friction)
     biaxial = config["biaxial"]
     d50 = float(np.median(assembly.particle_diameter))
     rate = axial_strain_rate(biaxial["inertial_number"], d50, material.density,

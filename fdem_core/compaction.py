@@ -35,7 +35,8 @@ from .mesh import Mesh
 from .parameters import ContactParameters, Material, SolverParameters
 from .simulation import Simulation
 
-__all__ = ["CompactionResult", "compact_assembly", "void_ratio", "solid_area"]
+__all__ = ["CompactionResult", "add_box_walls", "compact_assembly", "void_ratio", "solid_area",
+           "walls_box"]
 
 # Cundall's local damping coefficient during compaction (a common choice for preparation).
 _PREPARATION_DAMPING = 0.7
@@ -43,8 +44,9 @@ _PREPARATION_DAMPING = 0.7
 _VOID_RATIO_TOLERANCE = 1e-3
 # The walls slow down (to a tenth of the quasi-static speed) over this last stretch of void ratio.
 _SLOW_DOWN_VOID_RATIO = 0.01
-# Wall order: bottom, top, left, right (normals point into the sample).
-_NORMALS = np.array([[0.0, 1.0], [0.0, -1.0], [1.0, 0.0], [-1.0, 0.0]])
+# Wall order of a box of four walls: bottom, top, left, right (normals point into the sample).
+BOTTOM, TOP, LEFT, RIGHT = 0, 1, 2, 3
+_NORMALS = ((0.0, 1.0), (0.0, -1.0), (1.0, 0.0), (-1.0, 0.0))
 
 
 @dataclass
@@ -89,9 +91,21 @@ def void_ratio(box_area: float, solid: float) -> float:
     return (box_area - solid) / solid
 
 
-def _box(sim: Simulation) -> np.ndarray:
+def add_box_walls(sim: Simulation, box, friction: float) -> None:
+    """Add the four rigid walls of ``box`` = ``(x_min, y_min, x_max, y_max)`` (m) to ``sim``.
+
+    They get indices BOTTOM, TOP, LEFT, RIGHT (the first four walls of ``sim``), normals into
+    the box, and Coulomb coefficient ``friction``.
+    """
+    points = ((0.0, box[1]), (0.0, box[3]), (box[0], 0.0), (box[2], 0.0))
+    for point, normal in zip(points, _NORMALS):
+        sim.add_wall(point, normal, friction=friction)
+
+
+def walls_box(sim: Simulation) -> np.ndarray:
+    """``(x_min, y_min, x_max, y_max)`` (m) of the walls added by :func:`add_box_walls`."""
     p = sim.wall_point
-    return np.array([p[2, 0], p[0, 1], p[3, 0], p[1, 1]])
+    return np.array([p[LEFT, 0], p[BOTTOM, 1], p[RIGHT, 0], p[TOP, 1]])
 
 
 def compact_assembly(mesh: Mesh, box, material: Material, contact: ContactParameters,
@@ -148,9 +162,7 @@ def compact_assembly(mesh: Mesh, box, material: Material, contact: ContactParame
     # particles' rigid motion too, so the loose assembly packs instead of rattling like a gas.
     solver = replace(solver, damping_kind="local", damping_coefficient=_PREPARATION_DAMPING)
     sim = Simulation(mesh, material, contact=contact, solver=solver)
-    corners = [(0.0, box[1]), (0.0, box[3]), (box[0], 0.0), (box[2], 0.0)]
-    for point, normal in zip(corners, _NORMALS):
-        sim.add_wall(point, normal, friction=0.0)
+    add_box_walls(sim, box, friction=0.0)
     solid = solid_area(sim.position, mesh.element_nodes)
     e0 = void_ratio((box[2] - box[0]) * (box[3] - box[1]), solid)
     if target_void_ratio is not None and not 0 < target_void_ratio < e0:
@@ -178,7 +190,7 @@ def compact_assembly(mesh: Mesh, box, material: Material, contact: ContactParame
     history = {"step": [], "time": [], "void_ratio": [], "pressure": [], "kinetic_ratio": []}
 
     def measure():
-        b = _box(sim)
+        b = walls_box(sim)
         lengths = np.array([b[2] - b[0], b[2] - b[0], b[3] - b[1], b[3] - b[1]])
         forces = np.array([sim.wall_normal_force(w) for w in range(4)])
         pressure = float(np.mean(forces / lengths))
@@ -192,7 +204,7 @@ def compact_assembly(mesh: Mesh, box, material: Material, contact: ContactParame
         return b, lengths, pressure, e, kinetic_ratio
 
     def servo(pressure_target, speed_cap):
-        b = _box(sim)
+        b = walls_box(sim)
         lengths = np.array([b[2] - b[0], b[2] - b[0], b[3] - b[1], b[3] - b[1]])
         for w in range(4):
             sim.set_wall_servo(w, pressure_target * lengths[w], gain, speed_cap)

@@ -45,7 +45,8 @@ from .config import ConfigError
 from .mesh import Mesh, insert_cohesive_elements, make_mesh
 from .meshing import mesh_disc, mesh_polygon, polygon_area, regular_polygon
 from .parameters import parameters_from_config
-from .run_file import Snapshot, run_dataset, take_snapshot
+from .run_file import (ENERGY_TERMS, Snapshot, breakage_and_energy, run_dataset,
+                       stored_energy, take_snapshot)
 from .threads import configured_threads
 from .simulation import Simulation
 
@@ -54,10 +55,6 @@ __all__ = ["SHAPES", "CrushingParticle", "CrushingResult", "crushing_particle", 
 
 SHAPES = ("disc", "polygon", "assembly_particle")
 
-# The energy ledger on ``record``, in the order of fdem_core.run_file.RECORD_VARIABLES.
-ENERGY_TERMS = ("external_work", "strain_energy", "cohesive_energy", "contact_energy",
-                "fracture_energy", "friction_energy", "damping_energy", "kinetic_energy",
-                "energy_balance_error")
 # Above this |energy balance error| / external work the summary warns.
 ENERGY_WARNING_RATIO = 0.05
 _RECORD_NAMES = ("step", "time", "platen_displacement", "platen_force", "broken_cie",
@@ -327,10 +324,6 @@ def crushing_particle(config: dict, assembly: AssemblyData | None = None,
     return result
 
 
-def _stored(ledger: dict) -> float:
-    return ledger["strain_energy"] + ledger["cohesive_energy"] + ledger["contact_energy"]
-
-
 def run_crushing(config: dict, particle: CrushingParticle, printer=None,
                  progress_every: float = 10.0, n_records: int | None = None) -> CrushingResult:
     """Crush ``particle`` between two rigid platens (the protocol of the module docstring).
@@ -404,20 +397,14 @@ def _run(config, crushing, particle, material, cohesive, contact, solver, printe
     def record():
         u = displacement()
         force = sim.wall_normal_force(top)
-        ledger = sim.energy()
-        failed = sim.cie_failed
-        modes = sim.cie_failure_mode[failed]
-        stored = _stored(ledger)
-        values = {
+        values, ledger = breakage_and_energy(sim)
+        stored = stored_energy(ledger)
+        values.update({
             "step": sim.step, "time": sim.time, "platen_displacement": u,
-            "platen_force": force, "broken_cie": int(failed.sum()),
-            "broken_cie_tensile": int(np.sum(modes == 1)),
-            "broken_cie_shear": int(np.sum(modes == 2)),
-            "n_fragments": int(sim.fragment_id().max() + 1),
+            "platen_force": force,
             "kinetic_energy_ratio": (ledger["kinetic_energy"] / stored if stored > stored_floor
                                      else math.nan),
-        }
-        values.update({name: ledger[name] for name in ENERGY_TERMS})
+        })
         for name in _RECORD_NAMES:
             records[name].append(values[name])
         if force > peak["force"]:

@@ -28,8 +28,8 @@ import xarray as xr
 from .assembly_io import AssemblyData, assembly_dataset
 from .files import write_atomically
 
-__all__ = ["RECORD_VARIABLES", "SNAPSHOT_VARIABLES", "Snapshot", "take_snapshot",
-           "run_dataset", "write_run"]
+__all__ = ["ENERGY_TERMS", "RECORD_VARIABLES", "SNAPSHOT_VARIABLES", "Snapshot",
+           "breakage_and_energy", "stored_energy", "take_snapshot", "run_dataset", "write_run"]
 
 J_PER_M = "J m-1"
 
@@ -93,6 +93,37 @@ SNAPSHOT_VARIABLES = {
                                                     "positive"),
     "contact_tangential_force": (("contact",), "N m-1", "contact tangential force"),
 }
+
+# The energy ledger on ``record`` (J/m), in the order of RECORD_VARIABLES.
+ENERGY_TERMS = ("external_work", "strain_energy", "cohesive_energy", "contact_energy",
+                "fracture_energy", "friction_energy", "damping_energy", "kinetic_energy",
+                "energy_balance_error")
+
+
+def stored_energy(ledger: Mapping) -> float:
+    """Stored elastic energy (J/m) of a ledger: bulk strain + cohesive + contact energy."""
+    return ledger["strain_energy"] + ledger["cohesive_energy"] + ledger["contact_energy"]
+
+
+def breakage_and_energy(sim) -> tuple[dict, dict]:
+    """The record values every protocol shares, and the ledger they came from.
+
+    Returns
+    -------
+    values : dict
+        ``broken_cie``, ``broken_cie_tensile``, ``broken_cie_shear``, ``n_fragments`` and the
+        :data:`ENERGY_TERMS` of ``sim`` (a :class:`~fdem_core.simulation.Simulation`) now.
+    ledger : dict
+        :meth:`~fdem_core.simulation.Simulation.energy`.
+    """
+    ledger = sim.energy()
+    modes = sim.cie_failure_mode[sim.cie_failed]
+    values = {"broken_cie": int(len(modes)), "broken_cie_tensile": int(np.sum(modes == 1)),
+              "broken_cie_shear": int(np.sum(modes == 2)),
+              "n_fragments": int(sim.fragment_id().max() + 1)}
+    values.update({name: ledger[name] for name in ENERGY_TERMS})
+    return values, ledger
+
 
 _CONTACT_FIELDS = {"contact_body_a": "body_a", "contact_body_b": "body_b", "contact_x": "x",
                    "contact_y": "y", "contact_nx": "nx", "contact_ny": "ny",
