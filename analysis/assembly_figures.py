@@ -17,9 +17,10 @@ from matplotlib.collections import LineCollection, PolyCollection
 from matplotlib.figure import Figure
 from matplotlib.patches import Rectangle
 
-from fdem_core.files import write_atomically
 from fdem_core.assembly_io import (AssemblyData, assembly_from_dataset, pair_assemblies,
                                    particle_areas, read_assembly)
+
+from .plotting import save_figure_file
 
 __all__ = ["central_particle", "exploded_particle", "particle_colours", "plot_assembly",
            "plot_cie_insertion", "write_assembly_figures"]
@@ -250,18 +251,6 @@ def plot_cie_insertion(breakable_data, particle=None, explode=0.15, ax=None):
     return ax
 
 
-def _save(figure: Figure, path: Path, dpi: int) -> Path:
-    """Save through a temporary file renamed when complete; SVGs without a date, reproducible."""
-    file_format = path.suffix.lstrip(".").lower()
-    metadata = {"Date": None} if file_format == "svg" else None
-
-    def save(temporary):
-        with matplotlib.rc_context({"svg.hashsalt": "fdem-lab"}):
-            figure.savefig(temporary, format=file_format, dpi=dpi, metadata=metadata)
-
-    return write_atomically(path, save)
-
-
 def write_assembly_figures(assembly_path, out_dir, breakable_path=None,
                            formats=("png", "svg"), dpi=200) -> list[Path]:
     """Render the assembly figure and the CIE-insertion figure as files.
@@ -299,5 +288,5 @@ def write_assembly_figures(assembly_path, out_dir, breakable_path=None,
     written = []
     for name, figure in (("assembly_mesh", assembly_figure), ("cie_insertion", cie_figure)):
         for file_format in formats:
-            written.append(_save(figure, out_dir / f"{name}.{file_format}", dpi))
+            written.append(save_figure_file(figure, out_dir / f"{name}.{file_format}", dpi))
     return written
