@@ -82,7 +82,8 @@ def _gather_phase(repeats, node_elem_ptr, node_elem_entry, node_cie_ptr, node_ci
 @njit(parallel=True, cache=True)
 def _narrow_phase(repeats, dt, position, velocity, mass, contact_nodes, node_tributary,
                   node_size, node_body, node_seg_ptr, node_seg, pair_start, pair_seg,
-                  seg_nodes, seg_element, element_nodes, seg_body, seg_size, normal_penalty,
+                  seg_nodes, seg_element, element_nodes, seg_body, seg_size, seg_fan_ptr,
+                  seg_fan, normal_penalty,
                   tangential_penalty, friction, contact_damping, pair_ft_old, pair_ft_new,
                   pair_force, pair_xi, pair_gap, pair_state, pair_energy, pair_dissipation,
                   pair_dashpot_force, wall_point, wall_normal, wall_velocity, wall_friction,
@@ -93,7 +94,8 @@ def _narrow_phase(repeats, dt, position, velocity, mass, contact_nodes, node_tri
             _segment_contact(i, dt, position, velocity, mass, contact_nodes, node_tributary,
                              node_size, node_body, node_seg_ptr, node_seg, pair_start,
                              pair_seg, seg_nodes, seg_element, element_nodes, seg_body,
-                             seg_size, normal_penalty, tangential_penalty, friction,
+                             seg_size, seg_fan_ptr, seg_fan, normal_penalty,
+                             tangential_penalty, friction,
                              contact_damping, pair_ft_old, pair_ft_new, pair_force, pair_xi,
                              pair_gap, pair_state, pair_energy, pair_dissipation,
                              pair_dashpot_force)
@@ -177,7 +179,7 @@ def phase_times(sim, repeats: int = 20) -> dict:
         sim._contact_nodes, sim.node_tributary, sim.node_size, sim.node_body,
         sim._node_seg_ptr, sim._node_seg, sim._pair_start, sim._pair_seg, sim.seg_nodes,
         sim.seg_element, sim.mesh.element_nodes, sim.seg_body, sim.seg_size,
-        sim.contact.normal_penalty_factor * E, sim.contact.tangential_penalty_factor * E,
+        sim._seg_fan_ptr, sim._seg_fan, sim.contact.normal_penalty_factor * E, sim.contact.tangential_penalty_factor * E,
         sim.contact.friction, sim.contact.damping_ratio, sim._pair_ft_old.copy(),
         np.zeros((capacity, 2)), np.zeros((capacity, 2)), np.zeros(capacity),
         np.zeros(capacity), np.zeros(capacity, dtype=np.int8), np.zeros(capacity),

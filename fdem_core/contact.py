@@ -355,7 +355,8 @@ def _node_normal(i, position, node_seg_ptr, node_seg, seg_nodes):
 def _segment_contact(i, dt, position, velocity, mass, contact_nodes, node_tributary, node_size,
                      node_body, node_seg_ptr, node_seg, pair_start, pair_seg, seg_nodes,
                      seg_element, element_nodes, seg_body,
-                     seg_size, normal_penalty, tangential_penalty, friction, damping_ratio,
+                     seg_size, seg_fan_ptr, seg_fan, normal_penalty, tangential_penalty,
+                     friction, damping_ratio,
                      pair_ft_old, pair_ft_new, pair_force, pair_xi, pair_gap, pair_state,
                      pair_energy, pair_dissipation, pair_dashpot_force):
     """Node-to-segment contact forces of contact node ``i`` against its candidate segments.
@@ -370,6 +371,8 @@ def _segment_contact(i, dt, position, velocity, mass, contact_nodes, node_tribut
     ``pair_dashpot_force`` (normal dashpot force, N/m).
     Only one segment per (slave node, master body) is active; for contacts inside one body
     (fragments) the selection is per master element, by :func:`_contact_face`.
+    ``seg_fan_ptr``, ``seg_fan``: CSR map segment -> the other elements of its body at its end
+    nodes (:func:`fdem_core.simulation._segment_fans`).
     """
     start = pair_start[i]
     stop = pair_start[i + 1]
@@ -393,12 +396,25 @@ def _segment_contact(i, dt, position, velocity, mass, contact_nodes, node_tribut
         ry = ys - position[a, 1]
         pair_xi[p] = (rx * tx + ry * ty) / length
         pair_gap[p] = rx * ty - ry * tx  # normal (ty, -tx): outward of the master element
-        penetrating = (pair_gap[p] < 0.0 and pair_gap[p] > -0.5 * seg_size[s]
-                       and pair_xi[p] >= 0.0 and pair_xi[p] <= 1.0)
+        # In contact with the face when inside the master body there (and not deeper than
+        # half the element's size): behind the face's line is not enough, since near a corner a
+        # node outside the master element can lie behind the extension of an edge. Inside the
+        # face's own element, whatever the projection xi: where an interior edge meets the
+        # surface at a slant, a wedge of the element lies beyond the end of its face. Or, with
+        # xi on the face, inside another element of the master body at the face's end nodes:
+        # where three elements share a surface vertex, the middle one has no face. In either
+        # place a node went in unresisted (7.5e-5 m and 1.7e-4 m at sigma_3 = 2 MPa) and met
+        # the full force when it came under a face, creating kn g^2 / 2 = 31 J/m and 190 J/m
+        # from nothing. (Not inside one body: fragments have their faces in every element.)
+        penetrating = pair_gap[p] < 0.0 and pair_gap[p] > -0.5 * seg_size[s]
         if penetrating:
-            # Behind the segment's line is not enough: near a corner a node outside the master
-            # element can lie behind the extension of an edge. It must be inside the element.
             penetrating = _inside_element(xs, ys, seg_element[s], element_nodes, position)
+            if (not penetrating and seg_body[s] != node_body[node] and pair_xi[p] >= 0.0
+                    and pair_xi[p] <= 1.0):
+                for q in range(seg_fan_ptr[s], seg_fan_ptr[s + 1]):
+                    if _inside_element(xs, ys, seg_fan[q], element_nodes, position):
+                        penetrating = True
+                        break
         pair_state[p] = 1 if penetrating else 0
     # Pass 2: one active pair per group; tangential history moves with the group.
     for p in range(start, stop):
@@ -469,7 +485,10 @@ def _segment_contact(i, dt, position, velocity, mass, contact_nodes, node_tribut
         vry = velocity[node, 1] - ((1.0 - xi) * velocity[a, 1] + xi * velocity[b, 1])
         gap_rate = vrx * nx + vry * ny
         slide_rate = vrx * tx + vry * ty
-        master_mass = (1.0 - xi) * mass[a] + xi * mass[b]
+        # (xi may lie a little outside [0, 1], see pass 1: the forces use it as it is, the
+        # exact derivative of the gap; the dashpot's mass the share of the nearer end)
+        xi_mass = min(1.0, max(0.0, xi))
+        master_mass = (1.0 - xi_mass) * mass[a] + xi_mass * mass[b]
         effective_mass = mass[node] * master_mass / (mass[node] + master_mass)
         gap = pair_gap[chosen]
         fn_elastic = -kn * gap

@@ -76,6 +76,44 @@ def _incidence(items_nodes: np.ndarray, n_nodes: int):
     return ptr, order.astype(np.int64)
 
 
+def _segment_fans(mesh: Mesh, seg_nodes: np.ndarray, seg_element: np.ndarray):
+    """CSR map segment -> the elements of its body that touch the surface only at its end nodes.
+
+    Where a surface vertex is shared by three or more elements, those in the middle have no
+    face on the surface: a node that penetrated into one of them is inside the master body but
+    inside the element of no face, and the contact kernel accepts a face at that vertex when
+    the node is inside one of these elements (:func:`fdem_core.contact._segment_contact`).
+    Elements with a face on the surface are left out: a node in one of them is in contact with
+    that face, and the face next to it must not take it over (its line lies at another depth:
+    two discs colliding head on then gained 5 % of their kinetic energy). Twins (same
+    ``node_origin``) count as one vertex and one edge, so a breakable mesh has the fans of its
+    unbreakable twin.
+    """
+    origin = mesh.node_origin.astype(np.int64)
+    element_origin = origin[mesh.element_nodes]
+    ptr, entry = _incidence(element_origin, int(origin.max()) + 1 if len(origin) else 0)
+    body = mesh.element_body
+    # surface elements: those with an edge (by origin) that no other element shares
+    lo = np.minimum(element_origin, np.roll(element_origin, -1, axis=1)).ravel()
+    hi = np.maximum(element_origin, np.roll(element_origin, -1, axis=1)).ravel()
+    _, inverse, counts = np.unique(np.stack([lo, hi], axis=1), axis=0, return_inverse=True,
+                                   return_counts=True)
+    surface = (counts[inverse.ravel()] == 1).reshape(-1, 4).any(axis=1)
+    counts = np.zeros(len(seg_nodes) + 1, dtype=np.int64)
+    fans = []
+    for s, (a, b) in enumerate(seg_nodes):
+        own = seg_element[s]
+        found = set()
+        for o in (origin[a], origin[b]):
+            for e in entry[ptr[o]:ptr[o + 1]] // 4:
+                if not surface[e] and body[e] == body[own]:
+                    found.add(int(e))
+        fan = sorted(found)
+        fans.extend(fan)
+        counts[s + 1] = len(fan)
+    return np.cumsum(counts), np.asarray(fans, dtype=np.int64)
+
+
 class Simulation:
     """A 2D FDEM model: bodies meshed in quads, optional CIEs, contact, rigid walls.
 
@@ -181,6 +219,7 @@ class Simulation:
         self.seg_element = np.repeat(np.arange(m, dtype=np.int64), 4)
         self.seg_body = mesh.element_body[self.seg_element]
         self.seg_size = element_size[self.seg_element]
+        self._seg_fan_ptr, self._seg_fan = _segment_fans(mesh, self.seg_nodes, self.seg_element)
         self.node_body = mesh.node_body()
         self.seg_active = self._initial_active_segments()
         # For the contact exclusions: the (first) element of each node and the CIE of each edge.
@@ -661,7 +700,7 @@ class Simulation:
                 self._node_glue, self._node_element, self._node_seg_ptr, self._node_seg,
                 self._edge_cie,
                 self.mesh.cie_elements, self.seg_nodes, self.seg_element, self.seg_body,
-                self.seg_size, self.active_segments,
+                self.seg_size, self._seg_fan_ptr, self._seg_fan, self.active_segments,
                 self.contact.normal_penalty_factor * E,
                 self.contact.tangential_penalty_factor * E,
                 self.contact.friction, self.contact.damping_ratio, self._verlet_margin,

@@ -139,7 +139,8 @@ def test_segment_contact_matches_reference():
         _segment_contact(0, DT, position, velocity, mass, contact_nodes, tributary, size,
                          node_body, node_seg_ptr, node_seg, pair_start, pair_seg, seg_nodes,
                          seg_element,
-                         element_nodes, seg_body, seg_size, KN, KT, MU, ZETA, history,
+                         element_nodes, seg_body, seg_size, np.zeros(7, dtype=np.int64),
+                         np.zeros(0, dtype=np.int64), KN, KT, MU, ZETA, history,
                          history_new, force, xi, gap, state, energy, dissipation, np.zeros(4))
         length = history_new[:, 1]
         # reference: inside the quad? then the least deeply penetrated edge carries the contact
@@ -152,7 +153,9 @@ def test_segment_contact_matches_reference():
             tangents.append(t)
         gaps = np.array(gaps)
         inside = np.all(gaps <= 0)
-        eligible = inside & (gaps > -0.5e-3) & (np.array(xis) >= 0) & (np.array(xis) <= 1)
+        # inside the quad, every edge within half its size is in contact, whatever the
+        # projection (a node near an obtuse corner projects just beyond an edge's end)
+        eligible = inside & (gaps > -0.5e-3)
         used = held.sum() if held.sum() > 0 else 1e-3
         if not eligible.any():
             assert not state.any() and np.all(force == 0) and np.all(length == 0)
@@ -180,7 +183,8 @@ def test_segment_contact_matches_reference():
         n = np.array([t[1], -t[0]])
         s = xis[chosen]
         rel = velocity[4] - ((1 - s) * velocity[a] + s * velocity[b])
-        master_mass = (1 - s) * mass[a] + s * mass[b]
+        s_mass = min(1.0, max(0.0, s))  # the dashpot's mass: the share of the nearer end
+        master_mass = (1 - s_mass) * mass[a] + s_mass * mass[b]
         m_eff = mass[4] * master_mass / (mass[4] + master_mass)
         fn, ft, e, fr, dmp = _reference_force(gaps[chosen], rel @ n, rel @ t, ft_old.sum(),
                                               used, 1e-3, m_eff, MU, half=True)
@@ -223,7 +227,8 @@ def _one_node_in_a_square(slave, velocity_slave, outward, held_on=None, held_len
                      size, node_body, np.array([0, 2], dtype=np.int64),
                      np.array([4, 5], dtype=np.int64), np.array([0, 4], dtype=np.int64),
                      np.arange(4, dtype=np.int64), seg_nodes, seg_element, element_nodes,
-                     seg_body, seg_size, KN, KT, 0.0, 0.0, history, out["new"], out["force"],
+                     seg_body, seg_size, np.zeros(7, dtype=np.int64), np.zeros(0, dtype=np.int64),
+                     KN, KT, 0.0, 0.0, history, out["new"], out["force"],
                      out["xi"], out["gap"], out["state"], out["energy"], out["dissipation"],
                      np.zeros(4))
     return out["state"], out["energy"]
@@ -295,3 +300,101 @@ def test_dashpot_work_is_completed_at_the_mean_velocity():
     assert wall_dissipation[0, 0, 1] == pytest.approx(0.5 + wall_part, rel=1e-12)
     assert added == pytest.approx(pair_part + wall_part, rel=1e-12)
     assert dissipation[0, 0] == 0.25 and wall_dissipation[0, 0, 0] == 0.5  # friction untouched
+
+
+
+def _node_under_a_joint(master, elements, slave, fans):
+    """Run the segment kernel for one slave node (a node of body 1, outward normal -y)
+    against the two top faces of a master body 0 that meet at the joint (0, 0): face 0 from
+    node 1 to node 0 (element 0), face 1 from node 2 to node 1 (element 1).
+
+    Returns the kernel's per-pair state, xi, energy and force."""
+    h = 1e-3
+    outward = np.array([0.0, -1.0])
+    along = np.array([-outward[1], outward[0]])
+    position = np.vstack([master * h, slave, slave - h * along, slave + h * along])
+    k = len(master)
+    n = len(position)
+    element_nodes = np.array(elements + [[k, k, k, k]], dtype=np.int64)
+    seg_nodes = np.array([[1, 0], [2, 1], [k + 1, k], [k, k + 2]], dtype=np.int64)
+    slave_element = len(elements)
+    seg_element = np.array([0, 1, slave_element, slave_element], dtype=np.int64)
+    seg_body = np.array([0, 0, 1, 1], dtype=np.int64)
+    node_body = np.array([0] * k + [1, 1, 1], dtype=np.int64)
+    fan_ptr = np.array([0, len(fans[0]), len(fans[0]) + len(fans[1])] + [
+        len(fans[0]) + len(fans[1])] * 2, dtype=np.int64)
+    fan = np.array(fans[0] + fans[1], dtype=np.int64)
+    out = dict(new=np.zeros((2, 2)), force=np.zeros((2, 2)), xi=np.zeros(2), gap=np.zeros(2),
+               state=np.zeros(2, dtype=np.int8), energy=np.zeros(2),
+               dissipation=np.zeros((2, 2)))
+    _segment_contact(0, DT, position, np.zeros((n, 2)), np.full(n, 1e-3),
+                     np.array([k], dtype=np.int64), np.full(n, h), np.full(n, h), node_body,
+                     np.array([0, 2], dtype=np.int64), np.array([2, 3], dtype=np.int64),
+                     np.array([0, 2], dtype=np.int64), np.arange(2, dtype=np.int64), seg_nodes,
+                     seg_element, element_nodes, seg_body, np.full(4, h), fan_ptr, fan, KN, KT,
+                     0.0, 0.0, np.zeros((2, 2)), out["new"], out["force"], out["xi"],
+                     out["gap"], out["state"], out["energy"], out["dissipation"], np.zeros(2))
+    return out
+
+
+def test_a_node_in_the_wedge_beyond_a_face_end_is_in_contact():
+    """A master body of two quads whose common interior edge meets the flat top surface at a
+    slant: beneath the joint, a wedge of the left quad lies beyond the end of its own top face
+    (it projects onto the right quad's face, but is not inside that quad). A slave node there
+    is inside the master and must be pushed out by the face of the quad it is in, with the
+    energy of its depth, ``kn g^2 / 2``. Before the fix it projected onto no face of the quad
+    it was in and felt nothing: in a biaxial test at sigma_3 = 2 MPa a node went 7.5e-5 m deep
+    unresisted and, the step its projection crossed back onto its face, met the full force
+    (+31 J/m from nothing, then lost again)."""
+    h = 1e-3
+    # left quad [3, 4, 1, 0] and right quad [4, 5, 2, 1], counter-clockwise; the interior
+    # edge runs from the joint (0, 0) down to (0.4 h, -h)
+    master = np.array([[-1, 0], [0, 0], [1, 0], [-1, -1], [0.4, -1], [1, -1]], float)
+    depth = 0.05 * h
+    slave = np.array([0.01 * h, -depth])  # the edge is at x = 0.02 h there: inside the left quad
+    out = _node_under_a_joint(master, [[3, 4, 1, 0], [4, 5, 2, 1]], slave, ([], []))
+    kn = 0.5 * KN / h * h  # half penalty (two-pass) per unit length, times the tributary h
+    assert out["state"].tolist() == [1, 0]
+    assert out["xi"][0] == pytest.approx(-0.01)  # just beyond the face's end
+    assert out["energy"][0] == pytest.approx(0.5 * kn * depth ** 2, rel=1e-9)
+    np.testing.assert_allclose(out["force"][0], [0.0, kn * depth], rtol=1e-9, atol=1e-12 * kn)
+
+
+def test_a_node_in_the_middle_element_of_a_vertex_fan_is_in_contact():
+    """Three quads of the master share the surface vertex (0, 0); the middle one touches the
+    surface only there. A slave node inside it, under the right quad's face (xi = 0.98) but not
+    inside the right quad, is inside the master and must be pushed out by that face. Before the
+    fix it felt nothing until it came under a face of the quad it was in: in a biaxial test at
+    sigma_3 = 2 MPa a node went 1.7e-4 m deep and created 190 J/m in one step."""
+    h = 1e-3
+    master = np.array([[-1, 0], [0, 0], [1, 0], [-1, -1], [-0.3, -0.5], [0, -1], [0.3, -0.5],
+                       [1, -1]], float)
+    left, right, middle = [3, 4, 1, 0], [6, 7, 2, 1], [1, 4, 5, 6]
+    depth = 0.1 * h
+    slave = np.array([0.02 * h, -depth])  # the middle quad spans x in [-0.06 h, 0.06 h] there
+    out = _node_under_a_joint(master, [left, right, middle], slave, ([2], [2]))
+    kn = 0.5 * KN / h * h
+    assert out["state"].tolist() == [0, 1]
+    assert out["xi"][1] == pytest.approx(0.98)
+    assert out["energy"][1] == pytest.approx(0.5 * kn * depth ** 2, rel=1e-9)
+    np.testing.assert_allclose(out["force"][1], [0.0, kn * depth], rtol=1e-9, atol=1e-12 * kn)
+    # the same node under the face of a body without the fan (no element there) is outside
+    out = _node_under_a_joint(master, [left, right, middle], slave, ([], []))
+    assert out["state"].tolist() == [0, 0]
+
+
+
+def test_segment_fans_hold_the_elements_without_a_surface_face():
+    """The fan of the kernel test above, from a mesh: the surface vertex (0, 0) is shared by
+    three quads, the middle one interior (two quads below it close the body). Both top faces
+    get the middle quad; the side quads, which have faces on the surface, are in no fan."""
+    from fdem_core.mesh import make_mesh
+    from fdem_core.simulation import _segment_fans
+    nodes = np.array([[-1, 0], [0, 0], [1, 0], [-1, -1], [-0.3, -0.5], [0, -1], [0.3, -0.5],
+                      [1, -1], [0, -2]], float) * 1e-3
+    quads = np.array([[3, 4, 1, 0], [6, 7, 2, 1], [1, 4, 5, 6], [3, 8, 5, 4], [8, 7, 6, 5]],
+                     dtype=np.int64)
+    mesh = make_mesh(nodes, quads)
+    seg_nodes = np.array([[1, 0], [2, 1], [0, 3], [3, 8]], dtype=np.int64)
+    ptr, fan = _segment_fans(mesh, seg_nodes, np.array([0, 1, 0, 3], dtype=np.int64))
+    assert [fan[ptr[s]:ptr[s + 1]].tolist() for s in range(4)] == [[2], [2], [], []]
