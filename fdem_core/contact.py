@@ -23,7 +23,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-__all__ = ["segment_tributary_lengths", "build_candidate_pairs"]
+__all__ = ["PAIR_HISTORY_COLUMNS", "segment_tributary_lengths", "build_candidate_pairs"]
 
 # How much deeper than the contact so far (plus one step's motion) a face may be and still take
 # over the contact, as a fraction of its element's size. Penetrations under working loads are
@@ -31,6 +31,10 @@ __all__ = ["segment_tributary_lengths", "build_candidate_pairs"]
 # depth (the corner faces a node is inside at once), and bounds the energy a switch can create
 # to about kn (1e-3 h)^2 / 2. A constant, so Numba freezes it into the kernels.
 _DEPTH_SLACK = 1e-3
+
+# Columns of a pair's history (``pair_ft_old`` / ``pair_ft_new``): tangential force (N/m),
+# contact length of an ongoing contact (m), initial-penetration offset (m).
+PAIR_HISTORY_COLUMNS = 3
 
 
 @njit(cache=True)
@@ -364,15 +368,23 @@ def _segment_contact(i, dt, position, velocity, mass, contact_nodes, node_tribut
     Per candidate pair ``p`` writes: ``pair_state[p]`` (1 active, 0 not), ``pair_force[p]``
     (force on the slave node, N/m; the master nodes get ``-(1-xi)`` and ``-xi`` of it),
     ``pair_xi``, ``pair_gap``, the new contact history ``pair_ft_new`` (column 0 the tangential
-    force, N/m, along the master
-    tangent), ``pair_energy`` (stored, J/m) and ``pair_dissipation`` (friction and dashpot energy
-    dissipated this step, J/m, split as [friction, damping] in columns 0 and 1; the damping is
-    completed by :func:`_dashpot_mid_step_work` once the new velocities are known) and
+    force, N/m, along the master tangent; 1 the contact length, m; 2 the initial-penetration
+    offset, m, see below), ``pair_energy`` (stored, J/m) and ``pair_dissipation`` (friction and
+    dashpot energy dissipated this step, J/m, split as [friction, damping] in columns 0 and 1;
+    the damping is completed by :func:`_dashpot_mid_step_work` once the new velocities are
+    known) and
     ``pair_dashpot_force`` (normal dashpot force, N/m).
     Only one segment per (slave node, master body) is active; for contacts inside one body
     (fragments) the selection is per master element, by :func:`_contact_face`.
     ``seg_fan_ptr``, ``seg_fan``: CSR map segment -> the other elements of its body at its end
     nodes (:func:`fdem_core.simulation._segment_fans`).
+
+    A contact found deeper than its depth so far plus what one step's motion covers (a node that
+    went in where no face was a contact surface yet, e.g. beside a failed CIE whose faces open to
+    contact only when it is released) starts at that depth as its zero: the penalty acts on the
+    penetration beyond an offset, so the contact neither kicks the node out with the energy
+    ``kn g^2 / 2`` it never stored, nor lets it in further. The offset only shrinks afterwards,
+    with the depth, so the contact is an ordinary one once the node has backed out.
     """
     start = pair_start[i]
     stop = pair_start[i + 1]
@@ -420,6 +432,7 @@ def _segment_contact(i, dt, position, velocity, mass, contact_nodes, node_tribut
     for p in range(start, stop):
         pair_ft_new[p, 0] = 0.0
         pair_ft_new[p, 1] = 0.0
+        pair_ft_new[p, 2] = 0.0
         pair_force[p, 0] = 0.0
         pair_force[p, 1] = 0.0
         pair_energy[p] = 0.0
@@ -442,6 +455,7 @@ def _segment_contact(i, dt, position, velocity, mass, contact_nodes, node_tribut
         ft_history = 0.0
         length_history = 0.0
         held_depth = 0.0
+        held_offset = 0.0
         for q in range(p, stop):
             sq = pair_seg[q]
             gq = _master_group(sq, node_body[node], seg_body, seg_element)
@@ -452,6 +466,7 @@ def _segment_contact(i, dt, position, velocity, mass, contact_nodes, node_tribut
             # the pair that carried the contact last step holds the contact length
             if pair_ft_old[q, 1] > 0.0:
                 held_depth = max(0.0, -pair_gap[q])
+                held_offset = pair_ft_old[q, 2]
         chosen = _contact_face(p, stop, group, held_depth, dt, position, velocity, node,
                                normal_x, normal_y, pair_seg, pair_gap, pair_xi, pair_state,
                                seg_nodes, seg_size, node_body, seg_body, seg_element)
@@ -490,11 +505,22 @@ def _segment_contact(i, dt, position, velocity, mass, contact_nodes, node_tribut
         xi_mass = min(1.0, max(0.0, xi))
         master_mass = (1.0 - xi_mass) * mass[a] + xi_mass * mass[b]
         effective_mass = mass[node] * master_mass / (mass[node] + master_mass)
-        gap = pair_gap[chosen]
+        # Penetration the penalty acts on: the depth beyond the offset (see the docstring). It
+        # may grow by what one step's motion covers (+ the face-switch slack); a deeper start
+        # moves the offset so that the contact goes on from the depth it had.
+        depth = -pair_gap[chosen]
+        offset = min(held_offset, depth)
+        held_effective = max(0.0, held_depth - held_offset)
+        slack = dt * abs(gap_rate) + _DEPTH_SLACK * seg_size[s]
+        if depth - offset > held_effective + slack:
+            offset = depth - held_effective
+        gap = offset - depth  # <= 0
         fn_elastic = -kn * gap
-        fn_damping = -2.0 * damping_ratio * np.sqrt(kn * effective_mass) * gap_rate
-        if fn_elastic + fn_damping < 0.0:
-            fn_damping = -fn_elastic  # no tension
+        fn_damping = 0.0
+        if gap < 0.0:
+            fn_damping = -2.0 * damping_ratio * np.sqrt(kn * effective_mass) * gap_rate
+            if fn_elastic + fn_damping < 0.0:
+                fn_damping = -fn_elastic  # no tension
         fn = fn_elastic + fn_damping
         ft_trial = ft_history - kt * slide_rate * dt
         limit = friction * fn
@@ -506,6 +532,7 @@ def _segment_contact(i, dt, position, velocity, mass, contact_nodes, node_tribut
         pair_dashpot_force[chosen] = fn_damping
         pair_ft_new[chosen, 0] = ft
         pair_ft_new[chosen, 1] = length
+        pair_ft_new[chosen, 2] = offset
         pair_force[chosen, 0] = fn * nx + ft * tx
         pair_force[chosen, 1] = fn * ny + ft * ty
         pair_energy[chosen] = 0.5 * kn * gap * gap + 0.5 * ft * ft / kt

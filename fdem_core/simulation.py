@@ -24,7 +24,7 @@ from scipy.sparse.csgraph import connected_components
 from . import solver as _solver
 from .bulk import bulk_geometry, lumped_mass
 from .cohesive import CohesiveState, penalty_stiffness
-from .contact import build_candidate_pairs, segment_tributary_lengths
+from .contact import PAIR_HISTORY_COLUMNS, build_candidate_pairs, segment_tributary_lengths
 from .mesh import Mesh, element_edges
 from .parameters import CohesiveParameters, ContactParameters, Material, SolverParameters
 from .timestep import bulk_frequency_bound, spring_frequency_bound, stable_time_step
@@ -428,9 +428,10 @@ class Simulation:
             setattr(self, name, new)
         grow("_pair_node", capacity, np.int64)
         grow("_pair_seg", capacity, np.int64)
-        # history of each pair: tangential force (N/m), contact length of an ongoing contact (m)
-        grow("_pair_ft_old", (capacity, 2), np.float64)
-        self._pair_ft_new = np.zeros((capacity, 2))
+        # history of each pair: tangential force (N/m), contact length of an ongoing contact (m),
+        # initial-penetration offset (m)
+        grow("_pair_ft_old", (capacity, PAIR_HISTORY_COLUMNS), np.float64)
+        self._pair_ft_new = np.zeros((capacity, PAIR_HISTORY_COLUMNS))
         self._pair_force = np.zeros((capacity, 2))
         self._pair_xi = np.zeros(capacity)
         self._pair_gap = np.zeros(capacity)

@@ -38,18 +38,19 @@ LEDGER_NAMES = ("external_work", "strain_energy", "cohesive_energy", "contact_en
 
 @njit(cache=True)
 def _transfer_history(old_node, old_seg, old_ft, n_old, new_node, new_seg, new_ft, n_new):
-    """Carry the pair history (tangential force, contact length; shape (n, 2)) from the old pair
-    list to the new one (both sorted by key); pairs not in the old list start from 0."""
+    """Carry the pair history (tangential force, contact length, initial-penetration offset;
+    shape (n, 3)) from the old pair list to the new one (both sorted by key); pairs not in the
+    old list start from 0."""
     j = 0
     for p in range(n_new):
-        new_ft[p, 0] = 0.0
-        new_ft[p, 1] = 0.0
+        for col in range(new_ft.shape[1]):
+            new_ft[p, col] = 0.0
         while j < n_old and (old_node[j] < new_node[p] or
                              (old_node[j] == new_node[p] and old_seg[j] < new_seg[p])):
             j += 1
         if j < n_old and old_node[j] == new_node[p] and old_seg[j] == new_seg[p]:
-            new_ft[p, 0] = old_ft[j, 0]
-            new_ft[p, 1] = old_ft[j, 1]
+            for col in range(new_ft.shape[1]):
+                new_ft[p, col] = old_ft[j, col]
 
 
 @njit(cache=True)
@@ -171,8 +172,8 @@ def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild, first_is_n
             for p in range(count):
                 pair_node[p] = new_node[p]
                 pair_seg[p] = new_seg[p]
-                pair_ft_old[p, 0] = pair_ft_new[p, 0]
-                pair_ft_old[p, 1] = pair_ft_new[p, 1]
+                for col in range(pair_ft_old.shape[1]):
+                    pair_ft_old[p, col] = pair_ft_new[p, col]
             pair_count[0] = count
             for i in range(n_contact + 1):
                 pair_start[i] = 0
@@ -232,8 +233,8 @@ def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild, first_is_n
                 node_contact_dissipation[node, 0] += wall_node_dissipation[i, w, 0]
                 node_contact_dissipation[node, 1] += wall_node_dissipation[i, w, 1]
         for p in range(max(pair_count[0], 0)):
-            pair_ft_old[p, 0] = pair_ft_new[p, 0]
-            pair_ft_old[p, 1] = pair_ft_new[p, 1]
+            for col in range(pair_ft_old.shape[1]):
+                pair_ft_old[p, col] = pair_ft_new[p, col]
             if pair_state[p] == 1:
                 s = pair_seg[p]
                 node = contact_nodes[pair_node[p]]

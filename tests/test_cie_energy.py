@@ -53,10 +53,10 @@ def test_fragments_meeting_at_their_former_vertex_are_in_contact():
     """A node of a fragment that entered another fragment at their common vertex is pushed out.
 
     Four quads around the origin, all CIEs released (the quads moved apart diagonally). The
-    lower-left quad is then put back with its corner (a twin, by origin, of the upper-right
-    quad's corner) 20 um inside the upper-right quad; nothing else overlaps. The contact must
-    see it: a force on that node pointing out of the upper-right quad, and stored contact energy
-    0.5 kn l g^2 for that one node.
+    lower-left quad is then moved back, in small steps, until its corner (a twin, by origin, of
+    the upper-right quad's corner) is 20 um inside the upper-right quad; nothing else overlaps.
+    The contact must see it: a force on that node pointing out of the upper-right quad, and
+    stored contact energy 0.5 kn l g^2 for that one node.
     """
     mesh = breakable(2 * H, 2 * H, 2, 2, origin=(-H, -H))
     sim = Simulation(mesh, cohesive=CohesiveParameters(),
@@ -78,9 +78,14 @@ def test_fragments_meeting_at_their_former_vertex_are_in_contact():
     depth = 20e-6
     ll = mesh.element_nodes[elements["ll"]]
     corner = corner_at(sim, elements["ll"], (0.0, 0.0))
-    target = np.array([spread, spread]) + depth
-    sim.position[ll] = mesh.reference_position[ll] + (target - mesh.reference_position[corner])
-    force = sim.evaluate()
+    # It goes in as in a run, a little per step (0.5 um, within the 1e-3 h a contact may deepen
+    # by beyond its motion): found there at once it would start from an offset at that depth
+    # (tests/test_contact_kernels.py::test_a_node_found_deep_inside_starts_from_an_offset).
+    for reached in np.linspace(-depth, depth, 81):
+        target = np.array([spread, spread]) + reached
+        shift = target - mesh.reference_position[corner]
+        sim.position[ll] = mesh.reference_position[ll] + shift
+        force = sim.evaluate()
 
     ur_bottom_left = sim.position[corner_at(sim, elements["ur"], (0.0, 0.0))]
     assert np.allclose(sim.position[corner] - ur_bottom_left, depth)

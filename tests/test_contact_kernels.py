@@ -14,7 +14,7 @@ def _reference_force(gap, gap_rate, slide_rate, ft_old, length, h, mass, mu, hal
     kn = scale * KN / h * length
     kt = scale * KT / h * length
     fn_el = -kn * gap
-    fn_d = -2 * ZETA * np.sqrt(kn * mass) * gap_rate
+    fn_d = -2 * ZETA * np.sqrt(kn * mass) * gap_rate if gap < 0 else 0.0
     if fn_el + fn_d < 0:
         fn_d = -fn_el
     fn = fn_el + fn_d
@@ -87,6 +87,8 @@ def test_segment_contact_matches_reference():
     rng = np.random.default_rng(11)
     checked = 0
     switched_by_depth = 0  # trials where the depth bound overrules facing alone
+    offset_moved = 0  # trials where the contact starts (or goes on) from an offset
+    full_depth = 0  # trials where the penalty acts on the whole depth
     for trial in range(200):
         # master quad (nodes 0..3, CCW) and one slave node (4) of another body
         corners = np.array([[0, 0], [1, 0], [1, 1], [0, 1]], float) * 1e-3
@@ -126,10 +128,14 @@ def test_segment_contact_matches_reference():
         ft_old[rng.integers(4)] = rng.normal(0, 2.0)  # history of the group, on any pair
         # the group's contact length, held on one pair when a contact is ongoing
         held = np.zeros(4)
+        held_offset = np.zeros(4)
         if trial % 2:
-            held[rng.integers(4)] = rng.uniform(5e-4, 2e-3)
-        history = np.stack([ft_old, held], axis=1)
-        history_new = np.full((4, 2), np.nan)
+            on = rng.integers(4)
+            held[on] = rng.uniform(5e-4, 2e-3)
+            # an initial-penetration offset held with it in a third of those trials
+            held_offset[on] = rng.uniform(0.0, 1.5e-4) if trial % 3 == 0 else 0.0
+        history = np.stack([ft_old, held, held_offset], axis=1)
+        history_new = np.full((4, 3), np.nan)
         force = np.zeros((4, 2))
         xi = np.zeros(4)
         gap = np.zeros(4)
@@ -174,6 +180,16 @@ def test_segment_contact_matches_reference():
         pool = allowed if allowed.any() else eligible
         order = sorted(np.flatnonzero(pool), key=lambda k: (round(facing[k], 9), -gaps[k]))
         chosen = int(order[0])
+        # the penalty acts beyond the offset: held (shrunk to the depth if the node backed
+        # out), or moved so that the depth goes on from the held one where it jumped by more
+        # than one step's motion and the slack (a new contact found deep inside, a face deeper
+        # than the held one)
+        depth = -gaps[chosen]
+        offset = min(held_offset.sum(), depth)
+        held_effective = max(0.0, held_depth - held_offset.sum())
+        if depth - offset > held_effective + motion[chosen] + 1e-3 * 1e-3:
+            offset = depth - held_effective
+            offset_moved += 1
         switched_by_depth += int(allowed.any() and order[0] != sorted(
             np.flatnonzero(eligible), key=lambda k: (round(facing[k], 9), -gaps[k]))[0])
         assert state.tolist() == [int(k == chosen) for k in range(4)]
@@ -186,16 +202,19 @@ def test_segment_contact_matches_reference():
         s_mass = min(1.0, max(0.0, s))  # the dashpot's mass: the share of the nearer end
         master_mass = (1 - s_mass) * mass[a] + s_mass * mass[b]
         m_eff = mass[4] * master_mass / (mass[4] + master_mass)
-        fn, ft, e, fr, dmp = _reference_force(gaps[chosen], rel @ n, rel @ t, ft_old.sum(),
+        fn, ft, e, fr, dmp = _reference_force(offset - depth, rel @ n, rel @ t, ft_old.sum(),
                                               used, 1e-3, m_eff, MU, half=True)
+        full_depth += int(offset == 0.0)
         np.testing.assert_allclose(force[chosen], fn * n + ft * t, rtol=1e-10, atol=1e-9)
         np.testing.assert_allclose(energy[chosen], e, rtol=1e-10)
         np.testing.assert_allclose(dissipation[chosen], [fr, dmp], rtol=1e-8, atol=1e-15)
         np.testing.assert_allclose(history_new[chosen, 0], ft, rtol=1e-10, atol=1e-12)
+        np.testing.assert_allclose(history_new[chosen, 2], offset, rtol=1e-12, atol=1e-18)
         assert np.all(history_new[np.arange(4) != chosen] == 0.0)
         checked += 1
     assert checked > 30
     assert switched_by_depth > 0
+    assert 0 < offset_moved < checked and full_depth > 10  # both kinds of contact were met
 
 
 def _one_node_in_a_square(slave, velocity_slave, outward, held_on=None, held_length=1e-3):
@@ -217,10 +236,10 @@ def _one_node_in_a_square(slave, velocity_slave, outward, held_on=None, held_len
     node_body = np.array([0, 0, 0, 0, 1, 1, 1], dtype=np.int64)
     tributary = np.full(7, h)
     size = np.full(7, h)
-    history = np.zeros((4, 2))
+    history = np.zeros((4, 3))
     if held_on is not None:
         history[held_on, 1] = held_length
-    out = dict(new=np.zeros((4, 2)), force=np.zeros((4, 2)), xi=np.zeros(4), gap=np.zeros(4),
+    out = dict(new=np.zeros((4, 3)), force=np.zeros((4, 2)), xi=np.zeros(4), gap=np.zeros(4),
                state=np.zeros(4, dtype=np.int8), energy=np.zeros(4),
                dissipation=np.zeros((4, 2)))
     _segment_contact(0, DT, position, velocity, mass, np.array([4], dtype=np.int64), tributary,
@@ -232,6 +251,65 @@ def _one_node_in_a_square(slave, velocity_slave, outward, held_on=None, held_len
                      out["xi"], out["gap"], out["state"], out["energy"], out["dissipation"],
                      np.zeros(4))
     return out["state"], out["energy"]
+
+
+def test_a_node_found_deep_inside_starts_from_an_offset():
+    """A node found 0.1 mm inside a face with no contact so far (it went in where no face was a
+    contact surface yet: beside a failed CIE, whose faces open to contact only when it is
+    released) starts its contact at that depth as its zero: no energy from nothing (before:
+    kn g^2 / 2 = 100 J/m here; 589 J/m in one step of a breakable biaxial test at 2 MPa). The
+    penalty then acts on the penetration beyond the offset, and the offset shrinks as the node
+    backs out, so that later the contact is an ordinary one."""
+    h = 1e-3
+    kn = 0.5 * KN / h * 1e-3
+    deep = np.array([0.5 * h, h - 1e-4])  # 0.1 mm below the top face, facing it
+    state, energy, new = _square_history(deep, history_row=None)
+    assert state.tolist() == [0, 0, 1, 0] and energy.sum() == 0.0
+    assert new[2, 2] == pytest.approx(1e-4, rel=1e-12)
+    # pushed 1 um further in: the penalty acts on that 1 um
+    deeper = deep - [0.0, 1e-6]
+    state, energy, new = _square_history(deeper, history_row=(2, new[2]))
+    assert energy.sum() == pytest.approx(0.5 * kn * 1e-6 ** 2, rel=1e-6)
+    assert new[2, 2] == pytest.approx(1e-4, rel=1e-12)
+    # backed out to 0.05 mm: no force, and the offset is the depth now
+    out = deep + [0.0, 0.5e-4]
+    state, energy, new = _square_history(out, history_row=(2, new[2]))
+    assert state.tolist() == [0, 0, 1, 0] and energy.sum() == 0.0
+    assert new[2, 2] == pytest.approx(0.5e-4, rel=1e-9)
+    # a shallow new contact (within one step's motion and the slack) has no offset
+    shallow = np.array([0.5 * h, h - 0.5e-6])
+    state, energy, new = _square_history(shallow, history_row=None)
+    assert new[2, 2] == 0.0
+    assert energy.sum() == pytest.approx(0.5 * kn * 0.5e-6 ** 2, rel=1e-6)
+
+
+def _square_history(slave, history_row):
+    """The square of :func:`_one_node_in_a_square` with a full history row (pair, values) for
+    the pair that held the contact; returns (state, energy, new history)."""
+    h = 1e-3
+    outward = np.array([0.0, -1.0])
+    along = np.array([-outward[1], outward[0]])
+    position = np.vstack([np.array([[0, 0], [1, 0], [1, 1], [0, 1]], float) * h, slave,
+                          slave - h * along, slave + h * along])
+    history = np.zeros((4, 3))
+    if history_row is not None:
+        history[history_row[0]] = history_row[1]
+    new = np.zeros((4, 3))
+    state = np.zeros(4, dtype=np.int8)
+    energy = np.zeros(4)
+    _segment_contact(0, DT, position, np.zeros((7, 2)), np.full(7, 1e-3),
+                     np.array([4], dtype=np.int64), np.full(7, h), np.full(7, h),
+                     np.array([0, 0, 0, 0, 1, 1, 1], dtype=np.int64),
+                     np.array([0, 2], dtype=np.int64), np.array([4, 5], dtype=np.int64),
+                     np.array([0, 4], dtype=np.int64), np.arange(4, dtype=np.int64),
+                     np.array([[0, 1], [1, 2], [2, 3], [3, 0], [5, 4], [4, 6]], dtype=np.int64),
+                     np.array([0, 0, 0, 0, 1, 1], dtype=np.int64),
+                     np.array([[0, 1, 2, 3], [4, 4, 4, 4]], dtype=np.int64),
+                     np.array([0, 0, 0, 0, 1, 1], dtype=np.int64), np.full(6, h),
+                     np.zeros(7, dtype=np.int64), np.zeros(0, dtype=np.int64), KN, KT, 0.0, 0.0,
+                     history, new, np.zeros((4, 2)), np.zeros(4), np.zeros(4), state, energy,
+                     np.zeros((4, 2)), np.zeros(4))
+    return state, energy, new
 
 
 def test_a_node_entering_beside_a_corner_takes_the_face_it_crossed():
@@ -303,11 +381,13 @@ def test_dashpot_work_is_completed_at_the_mean_velocity():
 
 
 
-def _node_under_a_joint(master, elements, slave, fans):
+def _node_under_a_joint(master, elements, slave, fans, held_on=None):
     """Run the segment kernel for one slave node (a node of body 1, outward normal -y)
     against the two top faces of a master body 0 that meet at the joint (0, 0): face 0 from
     node 1 to node 0 (element 0), face 1 from node 2 to node 1 (element 1).
 
+    ``held_on``: the pair that carried the contact in the previous step (contact length h, no
+    offset), as for a node that went in over several steps; None for a node found there.
     Returns the kernel's per-pair state, xi, energy and force."""
     h = 1e-3
     outward = np.array([0.0, -1.0])
@@ -324,7 +404,10 @@ def _node_under_a_joint(master, elements, slave, fans):
     fan_ptr = np.array([0, len(fans[0]), len(fans[0]) + len(fans[1])] + [
         len(fans[0]) + len(fans[1])] * 2, dtype=np.int64)
     fan = np.array(fans[0] + fans[1], dtype=np.int64)
-    out = dict(new=np.zeros((2, 2)), force=np.zeros((2, 2)), xi=np.zeros(2), gap=np.zeros(2),
+    history = np.zeros((2, 3))
+    if held_on is not None:
+        history[held_on, 1] = h
+    out = dict(new=np.zeros((2, 3)), force=np.zeros((2, 2)), xi=np.zeros(2), gap=np.zeros(2),
                state=np.zeros(2, dtype=np.int8), energy=np.zeros(2),
                dissipation=np.zeros((2, 2)))
     _segment_contact(0, DT, position, np.zeros((n, 2)), np.full(n, 1e-3),
@@ -332,7 +415,7 @@ def _node_under_a_joint(master, elements, slave, fans):
                      np.array([0, 2], dtype=np.int64), np.array([2, 3], dtype=np.int64),
                      np.array([0, 2], dtype=np.int64), np.arange(2, dtype=np.int64), seg_nodes,
                      seg_element, element_nodes, seg_body, np.full(4, h), fan_ptr, fan, KN, KT,
-                     0.0, 0.0, np.zeros((2, 2)), out["new"], out["force"], out["xi"],
+                     0.0, 0.0, history, out["new"], out["force"], out["xi"],
                      out["gap"], out["state"], out["energy"], out["dissipation"], np.zeros(2))
     return out
 
@@ -352,7 +435,7 @@ def test_a_node_in_the_wedge_beyond_a_face_end_is_in_contact():
     master = np.array([[-1, 0], [0, 0], [1, 0], [-1, -1], [0.4, -1], [1, -1]], float)
     depth = 0.05 * h
     slave = np.array([0.01 * h, -depth])  # the edge is at x = 0.02 h there: inside the left quad
-    out = _node_under_a_joint(master, [[3, 4, 1, 0], [4, 5, 2, 1]], slave, ([], []))
+    out = _node_under_a_joint(master, [[3, 4, 1, 0], [4, 5, 2, 1]], slave, ([], []), held_on=0)
     kn = 0.5 * KN / h * h  # half penalty (two-pass) per unit length, times the tributary h
     assert out["state"].tolist() == [1, 0]
     assert out["xi"][0] == pytest.approx(-0.01)  # just beyond the face's end
@@ -372,7 +455,7 @@ def test_a_node_in_the_middle_element_of_a_vertex_fan_is_in_contact():
     left, right, middle = [3, 4, 1, 0], [6, 7, 2, 1], [1, 4, 5, 6]
     depth = 0.1 * h
     slave = np.array([0.02 * h, -depth])  # the middle quad spans x in [-0.06 h, 0.06 h] there
-    out = _node_under_a_joint(master, [left, right, middle], slave, ([2], [2]))
+    out = _node_under_a_joint(master, [left, right, middle], slave, ([2], [2]), held_on=1)
     kn = 0.5 * KN / h * h
     assert out["state"].tolist() == [0, 1]
     assert out["xi"][1] == pytest.approx(0.98)
