@@ -36,6 +36,36 @@ def _combine(args) -> int:
     return 0
 
 
+def _figures(args) -> int:
+    from .figures import MANIFEST_NAME, write_all_figures
+
+    figures = write_all_figures(args.combined, args.runs, args.out, args.config)
+    for figure in figures:
+        for path in figure.paths:
+            print(path)
+    print(f"{len(figures)} figures, listed in {args.out}/{MANIFEST_NAME}")
+    return 0
+
+
+def _vtk(args) -> int:
+    from .vtk_export import write_run_vtk
+
+    for run in args.runs:
+        for path in write_run_vtk(run, args.out):
+            print(path)
+    return 0
+
+
+def _report(args) -> int:
+    from .report import write_report
+
+    path = write_report(args.out, manifest_path=args.figures, summary_path=args.summary,
+                        combined_path=args.combined, config_path=args.config,
+                        command=args.command_line)
+    print(f"wrote {path}")
+    return 0
+
+
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="python -m analysis",
@@ -70,12 +100,58 @@ def _parser() -> argparse.ArgumentParser:
     combine.add_argument("--out", required=True, metavar="FILE", help="combined netCDF file")
     combine.add_argument("--summary", metavar="FILE", help="summary CSV, one row per run")
     combine.set_defaults(handler=_combine)
+
+    all_figures = commands.add_parser(
+        "figures",
+        help="every figure of the report (PNG and SVG) and their manifest (manifest.json)",
+        description="Run every figure writer of analysis.figures.FIGURE_WRITERS on the combined "
+                    "dataset and the run files; write the figures, manifest.json (stem, "
+                    "caption and files of each) and captions/<stem>.rst into the output "
+                    "folder.")
+    all_figures.add_argument("runs", nargs="*", metavar="RUN", help="biaxial run files")
+    all_figures.add_argument("--combined", metavar="FILE",
+                             help="combined dataset (results/biaxial.nc)")
+    all_figures.add_argument("--config", metavar="FILE", help="YAML configuration (default: "
+                             "the package defaults)")
+    all_figures.add_argument("--out", required=True, metavar="DIR", help="figures folder")
+    all_figures.set_defaults(handler=_figures)
+
+    vtk = commands.add_parser(
+        "vtk",
+        help="export the snapshots of run files to VTK (.vtu and .pvd) for ParaView",
+        description="Write each snapshot of each run file as <run>_elements_<k>.vtu (quads "
+                    "with element_stress, particle_id, fragment_id) and, for breakable runs, "
+                    "<run>_cies_<k>.vtu (CIEs as line cells with cie_damage), with the time "
+                    "series <run>_elements.pvd and <run>_cies.pvd (open these in ParaView).")
+    vtk.add_argument("runs", nargs="+", metavar="RUN", help="run files")
+    vtk.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    vtk.set_defaults(handler=_vtk)
+
+    report = commands.add_parser(
+        "report",
+        help="the self-contained HTML report (figures embedded, summary table, "
+             "configuration, provenance)",
+        description="Write one HTML file with every figure of the manifest embedded as a data "
+                    "URI, a table of contents linking each, the summary table, the "
+                    "configuration and the provenance; it loads nothing from elsewhere.")
+    report.add_argument("--figures", metavar="FILE",
+                        help="figure manifest (results/figures/manifest.json)")
+    report.add_argument("--summary", metavar="FILE", help="summary CSV (results/summary.csv)")
+    report.add_argument("--combined", metavar="FILE",
+                        help="combined dataset (units of the summary, provenance of the data)")
+    report.add_argument("--config", metavar="FILE",
+                        help="configuration YAML shown in the report (results/config.yaml)")
+    report.add_argument("--out", required=True, metavar="FILE",
+                        help="HTML file (reports/report.html)")
+    report.set_defaults(handler=_report)
     return parser
 
 
 def main(argv=None) -> int:
     """Run one command; returns the exit status (1 with a one-line message on bad input)."""
     args = _parser().parse_args(argv)
+    # The command line for provenance: the process's, or the one `argv` stands for.
+    args.command_line = sys.argv if argv is None else ["python", "-m", "analysis", *argv]
     try:
         return args.handler(args)
     except (ValueError, FileNotFoundError, OSError) as exc:
