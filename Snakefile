@@ -2,6 +2,7 @@
 #
 #   generate (assemble) -> compact -> pair (breakable, unbreakable)
 #     -> biaxial for every (assembly, sigma_3, replicate) -> combine -> results/biaxial.nc
+#     -> figures (results/figures/, manifest.json) -> report (reports/report.html)
 #
 # Every rule is a shell call of a documented package command (`python -m fdem_core --help`,
 # `python -m analysis --help`); its log line shows how to repeat it by hand. All commands read one
@@ -13,6 +14,8 @@
 # Run:   snakemake --cores all            (what `make run` does)
 # Tiny:  snakemake --cores all --configfile config/tiny.yaml
 # SLURM: snakemake --workflow-profile config/profiles/slurm --configfile config/paper.yaml
+# After a run, Snakemake's own report of it (runtimes, provenance, the figures with captions):
+#        snakemake --report reports/snakemake_report.html   (same --configfile as the run)
 
 import json
 import os
@@ -26,6 +29,10 @@ min_version("8.0")
 
 
 configfile: os.path.join(workflow.basedir, "config", "config.yaml")
+
+
+# The front page of `snakemake --report`; the figures' captions are registered on rule figures.
+report: os.path.join(workflow.basedir, "reports", "captions", "workflow.rst")
 
 
 # Our own validation first: it fills the defaults (from the schema) and names the offending key
@@ -74,6 +81,8 @@ rule all:
     input:
         "results/biaxial.nc",
         "results/summary.csv",
+        "results/figures",
+        "reports/report.html",
 
 
 rule assemble:
@@ -162,3 +171,42 @@ rule combine:
     shell:
         "{PYTHON} -m analysis combine --config {CONFIG_FILE} --out {output.dataset}"
         " --summary {output.summary} {input} > {log} 2>&1"
+
+
+# Every figure of analysis.figures.FIGURE_WRITERS, PNG and SVG, with manifest.json (stem,
+# caption, files) and captions/<stem>.rst. For `snakemake --report` each PNG is registered
+# through the pattern; the caption template includes that figure's own caption file.
+rule figures:
+    input:
+        combined="results/biaxial.nc",
+        runs=expand(RUN, assembly=ASSEMBLIES, sigma3_kPa=PRESSURES, replicate=REPLICATES),
+    output:
+        report(directory("results/figures"), patterns=["{figure}.png"],
+               caption=os.path.join(workflow.basedir, "reports", "captions", "figure.rst"),
+               category="Figures", labels={"figure": "{figure}"}),
+    params:
+        settings=sections("material", "cohesive", "contact", "assembly", "biaxial",
+                          "analysis"),
+    log:
+        "logs/figures.log",
+    shell:
+        "{PYTHON} -m analysis figures --combined {input.combined} --config {CONFIG_FILE}"
+        " --out {output} {input.runs} > {log} 2>&1"
+
+
+# The self-contained HTML report (figures embedded). It shows the whole configuration, so it
+# depends on results/config.yaml, which is rewritten only when the configuration changes.
+rule report:
+    input:
+        combined="results/biaxial.nc",
+        summary="results/summary.csv",
+        figures="results/figures",
+        config=CONFIG_FILE,
+    output:
+        "reports/report.html",
+    log:
+        "logs/report.log",
+    shell:
+        "{PYTHON} -m analysis report --combined {input.combined} --summary {input.summary}"
+        " --figures {input.figures}/manifest.json --config {input.config} --out {output}"
+        " > {log} 2>&1"

@@ -50,7 +50,7 @@ def test_dry_run_of_the_default_configuration(tmp_path):
     assert len(pressures) >= 3
     counts = job_counts(done.stdout + done.stderr)
     assert counts == {"assemble": 1, "compact": 1, "pair": 1, "biaxial": 2 * len(pressures),
-                      "combine": 1, "all": 1}
+                      "combine": 1, "figures": 1, "report": 1, "all": 1}
     # the rule's wildcards carry the pressure in kPa, the command gets it in Pa
     done = snakemake(tmp_path, "-n", "-p", "--cores", "2", "--forcerun", "biaxial")
     assert "sigma3_kPa~500/" in done.stdout
@@ -164,3 +164,74 @@ def test_readme_query_runs_on_the_results(tiny_workflow, monkeypatch, capsys):
     monkeypatch.chdir(tiny_workflow)
     exec(compile(query, "README.md", "exec"), {})
     assert "breakable" in capsys.readouterr().out
+
+
+@pytest.mark.slow
+def test_tiny_workflow_report_embeds_and_links_every_figure(tiny_workflow):
+    """reports/report.html opens as HTML, embeds every figure of the manifest as the PNG's own
+    bytes and links each from its contents; nothing is loaded from elsewhere."""
+    import base64
+    import json
+    from html.parser import HTMLParser
+
+    import matplotlib.image
+
+    figures_dir = tiny_workflow / "results" / "figures"
+    manifest = json.loads((figures_dir / "manifest.json").read_text())
+    stems = [entry["stem"] for entry in manifest]
+    assert {"assembly_mesh", "cie_insertion", "traction_separation"} <= set(stems)
+    assert len(set(stems)) == len(stems)
+
+    class Parsed(HTMLParser):
+        def __init__(self):
+            super().__init__()
+            self.ids, self.links, self.images, self.external = set(), [], [], []
+
+        def handle_starttag(self, tag, attrs):
+            attrs = dict(attrs)
+            self.ids.add(attrs.get("id"))
+            if tag == "a":
+                self.links.append(attrs["href"])
+            if tag == "img":
+                self.images.append(attrs["src"])
+            for key in ("src", "href"):
+                if key in attrs and not attrs[key].startswith(("#", "data:")):
+                    self.external.append(attrs[key])
+
+    html_text = (tiny_workflow / "reports" / "report.html").read_text()
+    assert html_text.startswith("<!DOCTYPE html>") and html_text.rstrip().endswith("</html>")
+    parsed = Parsed()
+    parsed.feed(html_text)
+    parsed.close()
+    assert parsed.external == []
+    assert len(parsed.images) == len(manifest)
+    for entry, source in zip(manifest, parsed.images):
+        png = figures_dir / entry["paths"][0]
+        assert png.suffix == ".png" and (figures_dir / entry["paths"][1]).suffix == ".svg"
+        assert source == "data:image/png;base64," + base64.b64encode(png.read_bytes()).decode()
+        height, width = matplotlib.image.imread(png).shape[:2]
+        assert height > 200 and width > 200
+        anchor = "fig-" + re.sub(r"[^A-Za-z0-9_-]", "-", entry["stem"])
+        assert anchor in parsed.ids and f"#{anchor}" in parsed.links
+    assert all(link[1:] in parsed.ids for link in parsed.links if link.startswith("#"))
+    # the summary table has a row per run, and the configuration shown is the run's
+    table = pd.read_csv(tiny_workflow / "results" / "summary.csv")
+    for row in table.itertuples():
+        assert f"<td>{row.run_file}</td>" in html_text
+    assert "tensile_strength: 3000000.0" in html_text
+    assert "fdem-lab" in html_text
+
+
+@pytest.mark.slow
+def test_snakemake_report_of_the_tiny_workflow(tiny_workflow, tmp_path):
+    """`snakemake --report` registers every PNG of the figures folder with its own caption."""
+    import json
+
+    out = tmp_path / "snakemake_report.html"
+    done = snakemake(tiny_workflow, "--configfile", str(TINY), "--report", str(out))
+    assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
+    text = out.read_text()
+    manifest = json.loads((tiny_workflow / "results" / "figures" / "manifest.json").read_text())
+    for entry in manifest:
+        assert f'"labels": {{"figure": "{entry["stem"]}"}}' in text
+        assert entry["caption"].split(":")[0].replace("<", "&lt;") in text
