@@ -686,8 +686,9 @@ def network_statistics(run: xr.Dataset, config: Mapping) -> xr.Dataset:
     xarray.Dataset
         On dimension ``snapshot`` (coordinate ``snapshot_axial_strain``), the variables of
         :data:`NETWORK_VARIABLES` with their units and long names: chain counts and lengths
-        (particles; a snapshot without chains has mean and max length 0), the fraction of
-        particles in chains, the strong network, the anisotropies and the fabric direction.
+        (particles; a snapshot without chains has max length 0 and mean length NaN), the
+        fraction of particles in chains, the strong network, the anisotropies and the fabric
+        direction.
         Breakable runs (a ``cie`` dimension) also have ``chain_failure_share`` (NaN at the
         first snapshot and where no CIE failed since the previous one),
         ``previous_fraction_in_chains`` and ``previous_chain_cie_fraction`` (the shares a
@@ -705,7 +706,7 @@ def network_statistics(run: xr.Dataset, config: Mapping) -> xr.Dataset:
         network = snapshot_network(run, k, angle)
         lengths = _chain_lengths(network.chain)
         columns["n_force_chains"][k] = len(lengths)
-        columns["mean_chain_length"][k] = lengths.mean() if len(lengths) else 0.0
+        columns["mean_chain_length"][k] = lengths.mean() if len(lengths) else math.nan
         columns["max_chain_length"][k] = lengths.max() if len(lengths) else 0.0
         columns["fraction_in_chains"][k] = np.mean(network.chain >= 0)
         columns["strong_contact_fraction"][k] = network.strong_contact_fraction

@@ -41,7 +41,7 @@ FABRIC_VARIABLES = ("contact_anisotropy", "normal_force_anisotropy",
 SHORT_LABELS = {
     "n_force_chains": "force chains",
     "fraction_in_chains": "fraction of particles in chains",
-    "mean_chain_length": "mean chain length (particles)",
+    "mean_chain_length": "mean chain length",
     "chain_failure_share": "CIE failures in chain particles",
     "contact_anisotropy": "contact anisotropy a_c",
     "normal_force_anisotropy": "normal-force anisotropy a_n",

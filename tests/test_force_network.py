@@ -271,6 +271,7 @@ def test_scattered_heavy_particles_are_no_chain():
     assert not network.links.any()
     stats = network_statistics(run, CONFIG)
     assert stats["n_force_chains"].item() == 0 and stats["fraction_in_chains"].item() == 0
+    assert stats["max_chain_length"].item() == 0 and math.isnan(stats["mean_chain_length"].item())
 
 
 @pytest.mark.parametrize("alpha", [45.0, 30.0])
@@ -469,7 +470,8 @@ def test_particle_stresses_of_a_real_run_add_up_to_the_sample_stress(assembly):
     stats = network_statistics(run, CONFIG)
     assert stats.sizes["snapshot"] == run.sizes["snapshot"]
     chains = stats["n_force_chains"].values
-    np.testing.assert_allclose(stats["mean_chain_length"].values * chains,
-                               stats["fraction_in_chains"].values * run.sizes["particle"])
+    lengths = np.where(chains > 0, stats["mean_chain_length"].values * chains, 0.0)
+    np.testing.assert_allclose(lengths, stats["fraction_in_chains"].values
+                               * run.sizes["particle"])
     assert np.all((stats["max_chain_length"].values >= 3) | (chains == 0))
     assert np.all((stats["fabric_direction"] >= 0) & (stats["fabric_direction"] < 180))
