@@ -39,7 +39,7 @@ FABRIC_VARIABLES = ("contact_anisotropy", "normal_force_anisotropy",
                     "tangential_force_anisotropy", "fabric_direction")
 # Short axis labels (the long names are in the captions); units come from the variables.
 SHORT_LABELS = {
-    "n_force_chains": "force chains",
+    "n_force_chains": "number of force chains",
     "fraction_in_chains": "fraction of particles in chains",
     "mean_chain_length": "mean chain length",
     "chain_failure_share": "CIE failures in chain particles",
@@ -203,7 +203,7 @@ def force_network_figure(runs_at: Mapping[str, xr.Dataset], kpa: float,
     caption = (f"Contact-force networks at sigma_3 = {kpa:g} kPa (replicate 0): "
                f"{' and '.join(kinds)} assembly (columns) at the peak deviatoric stress (top) "
                "and at the end of the test (bottom). Lines join the centroids of particles in "
-               "contact, their width (at least "
+               "contact (wall and platen contacts are not drawn), their width (at least "
                f"{MIN_LINE_WIDTH:g} pt) and colour proportional to the pair's resultant normal "
                f"force on one scale for all panels (0 to {norm.vmax:.3g} {force_units}); red "
                f"lines and dots mark force chains (Peters et al. 2005: major principal stress "

@@ -178,7 +178,7 @@ def test_chain_statistics_figure_draws_both_assemblies_per_pressure(runs, tmp_pa
     for line in first.lines:
         np.testing.assert_allclose(line.get_ydata(), [1, 1, 1])
         np.testing.assert_allclose(line.get_xdata(), [0.0, 0.01, 0.02])
-    assert first.get_ylabel() == "force chains (1)"
+    assert first.get_ylabel() == "number of force chains (1)"
     failure = [ax for ax in chains.axes if ax.get_ylabel().startswith("CIE failures")][0]
     share = failure.lines[0].get_ydata()
     # Snapshot 1: the one new failure is in a chain particle; snapshot 2: the new one is not.
