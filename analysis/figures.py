@@ -33,6 +33,7 @@ from fdem_core.files import write_text_atomically
 from .assembly_figures import plot_assembly, plot_cie_insertion
 from .combine import run_key
 from .law_figure import write_law_figures
+from .network_figures import write_network_figures
 from .plotting import FigureFile, save_figure
 
 __all__ = ["FIGURE_WRITERS", "MANIFEST_NAME", "read_manifest", "rst_escape", "run_id",
@@ -102,6 +103,7 @@ def write_assembly_run_figures(combined: xr.Dataset | None, runs: Mapping[str, x
 FIGURE_WRITERS: list[Callable[..., list[FigureFile]]] = [
     write_assembly_run_figures,
     write_law_figures,
+    write_network_figures,
 ]
 
 

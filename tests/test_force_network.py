@@ -7,8 +7,6 @@ level quantities also exercise the aggregation of contacts into pairs.
 """
 
 import math
-import os
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -439,39 +437,3 @@ def test_fabric_statistics_through_the_pipeline():
     assert stats["contact_anisotropy"].item() == pytest.approx(0.0, abs=1e-12)
     assert stats["normal_force_anisotropy"].item() == pytest.approx(0.4)
     assert stats["tangential_force_anisotropy"].item() == pytest.approx(0.0, abs=1e-12)
-
-
-# --------------------------------------------------------------------------- a real run
-TINY_RUNS = Path(os.environ.get("FDEM_TINY_RUN_DIR", "/work/tiny_run/results/runs"))
-
-
-@pytest.mark.skipif(not (TINY_RUNS / "breakable/sigma3_kPa~500/replicate~0.nc").exists(),
-                    reason="no finished tiny workflow run (set FDEM_TINY_RUN_DIR)")
-@pytest.mark.parametrize("assembly", ["breakable", "unbreakable"])
-def test_particle_stresses_of_a_real_run_add_up_to_the_sample_stress(assembly):
-    """With voids stress-free, sum_p A_p sigma_p / A equals the boundary stress in statics;
-    the snapshots of the tiny run are quasi-static to within the rattling of its records."""
-    with xr.open_dataset(TINY_RUNS / f"{assembly}/sigma3_kPa~500/replicate~0.nc") as run:
-        run = run.load()
-    for k in range(run.sizes["snapshot"]):
-        stress, _, area = particle_stress(
-            run["node_position"].values[k], run["element_nodes"].values,
-            run["element_particle"].values, run["element_stress"].values[k],
-            run.sizes["particle"])
-        strain = float(run["snapshot_axial_strain"].values[k])
-
-        def record(name, strain=strain):
-            return np.interp(strain, run["axial_strain"].values, run[name].values)
-
-        sample_area = run.attrs["initial_area"] * (1.0 - record("volumetric_strain"))
-        mean = np.einsum("p,pij->ij", area, stress) / sample_area
-        assert mean[1, 1] == pytest.approx(record("sigma_1"), rel=0.15)
-        assert mean[0, 0] == pytest.approx(record("sigma_3"), rel=0.2)
-    stats = network_statistics(run, CONFIG)
-    assert stats.sizes["snapshot"] == run.sizes["snapshot"]
-    chains = stats["n_force_chains"].values
-    lengths = np.where(chains > 0, stats["mean_chain_length"].values * chains, 0.0)
-    np.testing.assert_allclose(lengths, stats["fraction_in_chains"].values
-                               * run.sizes["particle"])
-    assert np.all((stats["max_chain_length"].values >= 3) | (chains == 0))
-    assert np.all((stats["fabric_direction"] >= 0) & (stats["fabric_direction"] < 180))

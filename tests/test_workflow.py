@@ -235,3 +235,38 @@ def test_snakemake_report_of_the_tiny_workflow(tiny_workflow, tmp_path):
     for entry in manifest:
         assert f'"labels": {{"figure": "{entry["stem"]}"}}' in text
         assert entry["caption"].split(":")[0].replace("<", "&lt;") in text
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("assembly", ["breakable", "unbreakable"])
+def test_tiny_particle_stresses_add_up_to_the_sample_stress(tiny_workflow, assembly):
+    """With voids stress-free, sum_p A_p sigma_p / A equals the boundary stress in statics;
+    the snapshots of the tiny run are quasi-static to within the rattling of its records."""
+    from analysis.force_network import network_statistics, particle_stress
+    from fdem_core.config import load_config
+
+    runs = tiny_workflow / "results" / "runs"
+    with xr.open_dataset(runs / f"{assembly}/sigma3_kPa~500/replicate~0.nc") as run:
+        run = run.load()
+    for k in range(run.sizes["snapshot"]):
+        stress, _, area = particle_stress(
+            run["node_position"].values[k], run["element_nodes"].values,
+            run["element_particle"].values, run["element_stress"].values[k],
+            run.sizes["particle"])
+        strain = float(run["snapshot_axial_strain"].values[k])
+
+        def record(name, strain=strain):
+            return np.interp(strain, run["axial_strain"].values, run[name].values)
+
+        sample_area = run.attrs["initial_area"] * (1.0 - record("volumetric_strain"))
+        mean = np.einsum("p,pij->ij", area, stress) / sample_area
+        assert mean[1, 1] == pytest.approx(record("sigma_1"), rel=0.15)
+        assert mean[0, 0] == pytest.approx(record("sigma_3"), rel=0.2)
+    stats = network_statistics(run, load_config(TINY))
+    assert stats.sizes["snapshot"] == run.sizes["snapshot"]
+    chains = stats["n_force_chains"].values
+    lengths = np.where(chains > 0, stats["mean_chain_length"].values * chains, 0.0)
+    np.testing.assert_allclose(lengths, stats["fraction_in_chains"].values
+                               * run.sizes["particle"])
+    assert np.all((stats["max_chain_length"].values >= 3) | (chains == 0))
+    assert np.all((stats["fabric_direction"] >= 0) & (stats["fabric_direction"] < 180))
