@@ -15,6 +15,21 @@ Indices (our 2D, area-based adaptations; each is a fraction, 1 = complete):
 * Marsal's breakage (Marsal 1967): ``Bg`` = the sum over sieve intervals of the positive
   decreases of the retained fraction (the sieves from ``analysis.sieves``; sizes below the
   finest sieve fall in the pan, above the coarsest on the top sieve).
+* Einav's relative breakage (Einav 2007): ``Br* = Bt / Bp*`` as Hardin's, over the same range
+  (element size to largest initial size, log10 d) but with the *ultimate* grading fractal
+  instead of everything at the finest size: ``F_u(d) = (d / d_M)^a`` with ``d_M`` the largest
+  initial size and ``a = EINAV_FRACTAL_EXPONENT = 0.5``. In 3D, ``F_u = (d/d_M)^(3 - D)`` by
+  mass with fractal dimension ``D ~ 2.5`` (Einav's choice, after Sammis et al. 1987 and
+  McDowell et al. 1996). A planar section of a 3D fractal of dimension ``D`` is a fractal of
+  dimension ``D - 1`` and area fractions in the plane equal volume fractions in space
+  (Delesse's principle), so the 2D area-based grading is ``(d/d_M)^(2 - (D - 1))``: the same
+  exponent 0.5. ``Br*`` can exceed 1 if the grading becomes finer than the fractal one.
+
+Work per unit area (breakage against input work): the run files record the external work per
+unit thickness (J/m); divided by the sample area at the start of shear (m²) it is J/m³, the
+input energy per unit volume. That area is ``A0 = A_solid (1 + e0)`` (DESIGN §2: void ratio
+``e = (A - A_solid) / A_solid``) with ``e0`` the first record's void ratio and ``A_solid`` the
+element area of the first snapshot (the start of shear), see :func:`sample_area`.
 
 Curves are step functions of the discrete fragment sizes, so both indices are computed exactly
 (no sampling of the curve).
@@ -26,8 +41,14 @@ import math
 
 import numpy as np
 
-__all__ = ["equivalent_diameter", "fragment_sizes", "hardin_relative_breakage",
-           "marsal_breakage", "passing_fraction", "retained_fractions"]
+__all__ = ["EINAV_FRACTAL_EXPONENT", "broken_cie_fractions", "einav_relative_breakage",
+           "equivalent_diameter", "fragment_sizes", "hardin_relative_breakage",
+           "marsal_breakage", "passing_fraction", "retained_fractions", "sample_area",
+           "ultimate_passing", "work_per_unit_area"]
+
+# Exponent a of the ultimate (fractal) grading F_u = (d / d_M)^a of Einav's Br*, 2D by area:
+# 2 - (D_3 - 1) with the 3D fractal dimension D_3 = 2.5 (module docstring).
+EINAV_FRACTAL_EXPONENT = 0.5
 
 
 def equivalent_diameter(area):
@@ -84,6 +105,14 @@ def _integral_of_passing(diameter, weight, low, high):
     return float(np.sum(weight * (math.log10(high) - log_d)))
 
 
+def _range(d0, finest: float) -> float:
+    largest = float(d0.max())
+    if not 0 < finest < largest:
+        raise ValueError(f"finest = {finest} m must lie between 0 and the largest initial "
+                         f"size {largest} m")
+    return largest
+
+
 def hardin_relative_breakage(before, after, finest: float) -> float:
     """Hardin's relative breakage Br (2D, area-based; see the module docstring).
 
@@ -101,10 +130,7 @@ def hardin_relative_breakage(before, after, finest: float) -> float:
     """
     d0, w0 = _weights(*before)
     d1, w1 = _weights(*after)
-    largest = float(d0.max())
-    if not 0 < finest < largest:
-        raise ValueError(f"finest = {finest} m must lie between 0 and the largest initial "
-                         f"size {largest} m")
+    largest = _range(d0, finest)
     span = math.log10(largest) - math.log10(finest)
     potential = span - _integral_of_passing(d0, w0, finest, largest)
     total = (_integral_of_passing(d1, w1, finest, largest)
@@ -133,3 +159,98 @@ def marsal_breakage(before, after, sieves) -> float:
     retained_before = retained_fractions(*before, sieves)
     retained_after = retained_fractions(*after, sieves)
     return float(np.sum(np.clip(retained_before - retained_after, 0.0, None)))
+
+
+def ultimate_passing(sizes, largest: float, exponent: float = EINAV_FRACTAL_EXPONENT):
+    """Einav's ultimate (fractal) passing curve ``min(1, (d / largest)^exponent)`` at ``sizes``
+    (m); ``largest`` in m, ``exponent`` the 2D area-based one (module docstring)."""
+    if not largest > 0 or not exponent > 0:
+        raise ValueError(f"largest = {largest} m and exponent = {exponent} must be > 0")
+    ratio = np.asarray(sizes, dtype=float) / largest
+    return np.minimum(1.0, ratio ** exponent)
+
+
+def einav_relative_breakage(before, after, finest: float,
+                            exponent: float = EINAV_FRACTAL_EXPONENT) -> float:
+    """Einav's relative breakage Br* (2D, area-based; see the module docstring).
+
+    ``Br* = integral(F - F0) / integral(F_u - F0)`` over ``log10(d)`` from ``finest`` to the
+    largest initial size ``d_M``, with the fractal ultimate grading ``F_u = (d/d_M)^exponent``
+    whose integral is ``(1 - (finest/d_M)^exponent) / (exponent ln 10)``.
+
+    Parameters
+    ----------
+    before, after : tuple of (diameter, area) arrays
+        Sizes (m) and areas (m²) of the particles before and of the fragments after.
+    finest : float
+        Smallest possible fragment size (m), the element size (as for Hardin's Br).
+    exponent : float, optional
+        Exponent of the ultimate grading (default :data:`EINAV_FRACTAL_EXPONENT`).
+
+    Returns
+    -------
+    float
+        Br* (0: no breakage; 1: the fractal grading reached).
+    """
+    d0, w0 = _weights(*before)
+    d1, w1 = _weights(*after)
+    largest = _range(d0, finest)
+    if not exponent > 0:
+        raise ValueError(f"exponent = {exponent} must be > 0")
+    initial = _integral_of_passing(d0, w0, finest, largest)
+    ultimate = (1.0 - (finest / largest) ** exponent) / (exponent * math.log(10.0))
+    potential = ultimate - initial
+    if not potential > 0:
+        raise ValueError("the initial grading is already at least as fine as the fractal "
+                         "ultimate one: Br* is undefined")
+    return (_integral_of_passing(d1, w1, finest, largest) - initial) / potential
+
+
+def broken_cie_fractions(broken_tensile, broken_shear, n_cie: int,
+                         broken_total=None) -> dict[str, np.ndarray]:
+    """Failed-CIE fractions by initiation mode, over the number of CIEs.
+
+    Parameters
+    ----------
+    broken_tensile, broken_shear : array of int, shape (n_record,)
+        Failed CIEs initiated in tension and in shear (run records ``broken_cie_tensile``,
+        ``broken_cie_shear``).
+    n_cie : int
+        Number of CIEs of the sample (> 0).
+    broken_total : array of int, shape (n_record,), optional
+        All failed CIEs (record ``broken_cie``); default the sum of both modes.
+
+    Returns
+    -------
+    dict with keys ``"tensile"``, ``"shear"``, ``"total"`` of ndarray, shape (n_record,)
+        Fractions (1).
+    """
+    tensile = np.asarray(broken_tensile, dtype=float)
+    shear = np.asarray(broken_shear, dtype=float)
+    if tensile.shape != shear.shape or tensile.ndim != 1:
+        raise ValueError(f"broken_tensile {tensile.shape} and broken_shear {shear.shape} "
+                         f"must be 1-D of one length")
+    total = tensile + shear if broken_total is None else np.asarray(broken_total, dtype=float)
+    if total.shape != tensile.shape:
+        raise ValueError(f"broken_total {total.shape} must match broken_tensile "
+                         f"{tensile.shape}")
+    if not int(n_cie) > 0:
+        raise ValueError(f"n_cie = {n_cie} must be > 0 (an unbreakable sample has no CIEs)")
+    return {"tensile": tensile / n_cie, "shear": shear / n_cie, "total": total / n_cie}
+
+
+def sample_area(solid_area: float, void_ratio: float) -> float:
+    """Sample area ``A = A_solid (1 + e)`` (m²) from the solid area (m²) and the void ratio (1),
+    the definition ``e = (A - A_solid) / A_solid`` inverted (DESIGN §2)."""
+    if not solid_area > 0 or not void_ratio >= 0:
+        raise ValueError(f"solid_area = {solid_area} m² must be > 0 and void_ratio = "
+                         f"{void_ratio} >= 0")
+    return float(solid_area) * (1.0 + float(void_ratio))
+
+
+def work_per_unit_area(external_work, area: float) -> np.ndarray:
+    """Input work per unit sample area (J/m³): external work per unit thickness (J/m) over the
+    sample area (m²); both per metre out of plane, so the ratio is an energy per volume."""
+    if not area > 0:
+        raise ValueError(f"area = {area} m² must be > 0")
+    return np.asarray(external_work, dtype=float) / float(area)

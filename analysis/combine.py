@@ -24,8 +24,8 @@ from fdem_core.files import write_atomically, write_text_atomically
 from fdem_core.provenance import cf_global_attributes
 from fdem_core.run_file import RECORD_VARIABLES
 
-from .breakage import (equivalent_diameter, fragment_sizes, hardin_relative_breakage,
-                       marsal_breakage)
+from .breakage import (einav_relative_breakage, equivalent_diameter, fragment_sizes,
+                       hardin_relative_breakage, marsal_breakage)
 from .metrics import METRIC_UNITS, run_metrics
 
 __all__ = ["ASSEMBLIES", "SUMMARY_VARIABLES", "combine_runs", "run_key", "run_summary",
@@ -37,8 +37,14 @@ ASSEMBLIES = ("breakable", "unbreakable")
 SUMMARY_VARIABLES = {
     **METRIC_UNITS,
     "final_broken_cie_fraction": ("1", "failed CIEs over all CIEs at the end of the test"),
+    "final_tensile_broken_cie_fraction": ("1", "tension-initiated failed CIEs over all CIEs at "
+                                               "the end of the test"),
+    "final_shear_broken_cie_fraction": ("1", "shear-initiated failed CIEs over all CIEs at the "
+                                             "end of the test"),
     "relative_breakage": ("1", "Hardin's relative breakage Br (2D, area-based)"),
     "marsal_breakage": ("1", "Marsal's breakage Bg (fraction, area-based)"),
+    "einav_breakage": ("1", "Einav's relative breakage Br* (2D, area-based, fractal ultimate "
+                            "grading)"),
 }
 
 # Records that are not interpolated onto the grid: the grid itself and the step counter.
@@ -79,6 +85,12 @@ def run_summary(ds: xr.Dataset, config: Mapping) -> dict:
     n_cie = ds.sizes.get("cie", 0)
     summary["final_broken_cie_fraction"] = (float(ds["broken_cie"].values[-1]) / n_cie
                                             if n_cie else 0.0)
+    for mode in ("tensile", "shear"):
+        # Older run files may lack the per-mode counts: NaN says "not recorded", not "none".
+        name = f"broken_cie_{mode}"
+        summary[f"final_{mode}_broken_cie_fraction"] = (
+            float("nan") if name not in ds else
+            float(ds[name].values[-1]) / n_cie if n_cie else 0.0)
     area = element_areas(ds["node_reference_position"].values, ds["element_nodes"].values)
     particle = ds["element_particle"].values
     before = (equivalent_diameter(np.bincount(particle, weights=area)),
@@ -86,11 +98,13 @@ def run_summary(ds: xr.Dataset, config: Mapping) -> dict:
     last = _last_snapshot(ds)
     if last is None:
         summary["relative_breakage"] = summary["marsal_breakage"] = float("nan")
+        summary["einav_breakage"] = float("nan")
     else:
         after = fragment_sizes(area, ds["fragment_id"].values[last])
         finest = float(equivalent_diameter(area.mean()))
         summary["relative_breakage"] = hardin_relative_breakage(before, after, finest)
         summary["marsal_breakage"] = marsal_breakage(before, after, analysis["sieves"])
+        summary["einav_breakage"] = einav_relative_breakage(before, after, finest)
     return summary
 
 

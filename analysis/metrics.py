@@ -11,9 +11,10 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pandas as pd
 
-__all__ = ["METRIC_UNITS", "dilatancy_angle", "max_dilatancy_angle", "peak", "residual_mean",
-           "run_metrics", "secant_modulus_50"]
+__all__ = ["METRIC_UNITS", "REPLICATE_KEYS", "dilatancy_angle", "max_dilatancy_angle", "peak",
+           "replicate_statistics", "residual_mean", "run_metrics", "secant_modulus_50"]
 
 
 def _series(values, name: str) -> np.ndarray:
@@ -135,6 +136,10 @@ METRIC_UNITS = {
     "final_void_ratio": ("1", "void ratio at the end of the test"),
 }
 
+# Columns of a summary table that identify a run (analysis.combine); the rest are per-run values.
+REPLICATE_KEYS = ("assembly", "confining_pressure", "replicate")
+
+
 def run_metrics(records, residual_window: float, dilatancy_window: float) -> dict:
     """Summary metrics of one biaxial run from its shear-phase time series.
 
@@ -164,3 +169,41 @@ def run_metrics(records, residual_window: float, dilatancy_window: float) -> dic
         secant_modulus_50=secant_modulus_50(strain, records["deviatoric_stress"]),
         final_void_ratio=float(_series(records["void_ratio"], "void_ratio")[-1]),
     )
+
+
+def replicate_statistics(table: pd.DataFrame, variables=None) -> pd.DataFrame:
+    """Mean and spread over the replicates of every summary variable, per assembly and pressure.
+
+    Parameters
+    ----------
+    table : pandas.DataFrame
+        One row per run with columns ``assembly``, ``confining_pressure`` (Pa), ``replicate``
+        and the summary variables (``results/summary.csv``, :func:`analysis.combine.combine_runs`).
+    variables : sequence of str, optional
+        Columns to summarise; default every numeric column that is not a key.
+
+    Returns
+    -------
+    pandas.DataFrame
+        One row per (assembly, confining_pressure), sorted, with ``n_replicates`` and for each
+        variable ``<name>_mean`` and ``<name>_std`` (sample standard deviation, ddof = 1: NaN for
+        a single replicate). NaN values (a metric a run could not define) are left out of both.
+    """
+    missing = [key for key in REPLICATE_KEYS if key not in table.columns]
+    if missing:
+        raise ValueError(f"table: no column(s) {missing} (expected one row per run)")
+    if variables is None:
+        variables = [name for name in table.columns if name not in REPLICATE_KEYS
+                     and pd.api.types.is_numeric_dtype(table[name])]
+    else:
+        variables = list(variables)
+        unknown = [name for name in variables if name not in table.columns]
+        if unknown:
+            raise ValueError(f"table: no column(s) {unknown}")
+    groups = table.groupby(["assembly", "confining_pressure"], sort=True)
+    out = groups["replicate"].count().rename("n_replicates").to_frame()
+    for name in variables:
+        values = groups[name]
+        out[f"{name}_mean"] = values.mean()
+        out[f"{name}_std"] = values.std(ddof=1)
+    return out.reset_index()

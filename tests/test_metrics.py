@@ -3,10 +3,11 @@
 import math
 
 import numpy as np
+import pandas as pd
 import pytest
 
-from analysis.metrics import (dilatancy_angle, max_dilatancy_angle, peak, residual_mean,
-                              run_metrics, secant_modulus_50)
+from analysis.metrics import (dilatancy_angle, max_dilatancy_angle, peak, replicate_statistics,
+                              residual_mean, run_metrics, secant_modulus_50)
 
 STRAIN = np.linspace(0.0, 0.15, 1501)
 PEAK_STRAIN, PEAK_Q = 0.03, 2.0e6
@@ -74,3 +75,36 @@ def test_bad_series_are_refused():
         peak(STRAIN, hump(STRAIN)[:-1])
     with pytest.raises(ValueError, match="window"):
         residual_mean(STRAIN, STRAIN, 0.0)
+
+
+def test_replicate_statistics_mean_and_sample_spread():
+    table = pd.DataFrame({
+        "assembly": ["breakable"] * 3 + ["unbreakable"] + ["breakable"],
+        "confining_pressure": [5e5, 5e5, 5e5, 5e5, 1e6],
+        "replicate": [0, 1, 2, 0, 0],
+        "peak_friction_angle": [40.0, 42.0, 44.0, 50.0, 38.0],
+        "final_void_ratio": [0.2, 0.3, np.nan, 0.25, 0.22],
+        "run_file": ["a", "b", "c", "d", "e"],
+    })
+    stats = replicate_statistics(table)
+    assert list(stats.columns) == ["assembly", "confining_pressure", "n_replicates",
+                                   "peak_friction_angle_mean", "peak_friction_angle_std",
+                                   "final_void_ratio_mean", "final_void_ratio_std"]
+    assert len(stats) == 3  # one row per assembly x pressure, sorted
+    first = stats.iloc[0]
+    assert (first.assembly, first.confining_pressure, first.n_replicates) == ("breakable",
+                                                                               5e5, 3)
+    # 40, 42, 44: mean 42, sample standard deviation sqrt((4 + 0 + 4) / 2) = 2
+    assert first.peak_friction_angle_mean == pytest.approx(42.0)
+    assert first.peak_friction_angle_std == pytest.approx(2.0)
+    # the NaN replicate is left out: 0.2, 0.3 -> mean 0.25, std sqrt(2 x 0.05^2) = 0.0707107
+    assert first.final_void_ratio_mean == pytest.approx(0.25)
+    assert first.final_void_ratio_std == pytest.approx(0.05 * math.sqrt(2))
+    # one replicate: the mean is its value, the spread undefined
+    single = stats[(stats.assembly == "unbreakable")].iloc[0]
+    assert single.peak_friction_angle_mean == 50.0 and math.isnan(single.peak_friction_angle_std)
+    assert stats.iloc[1].confining_pressure == 1e6 and stats.iloc[1].assembly == "breakable"
+    with pytest.raises(ValueError, match="replicate"):
+        replicate_statistics(table.drop(columns="replicate"))
+    with pytest.raises(ValueError, match="no column"):
+        replicate_statistics(table, ["dilatancy"])
