@@ -406,12 +406,28 @@ def crack_segments(ds: xr.Dataset, snapshot: int) -> tuple[np.ndarray, np.ndarra
     return position[nodes[:, :2]], ds["cie_damage"].values[snapshot].astype(float)
 
 
+def _failed_colours(ds: xr.Dataset, snapshot: int, failed: np.ndarray):
+    """Colour of each failed CIE: by initiation mode where the run file stores the mode per
+    CIE (``cie_failure_mode``, 1 tension / 2 shear), else the breakable red.
+
+    Returns
+    -------
+    (colours, by_mode) : (list, bool)
+    """
+    if "cie_failure_mode" not in ds:
+        return [ASSEMBLY_COLOURS["breakable"]] * int(failed.sum()), False
+    mode = np.asarray(ds["cie_failure_mode"].values[snapshot])[failed]
+    by_code = {1: MODE_COLOURS["tensile"], 2: MODE_COLOURS["shear"]}
+    return [by_code.get(int(m), ASSEMBLY_COLOURS["breakable"]) for m in mode], True
+
+
 def _draw_crack_map(ax, ds: xr.Dataset):
-    """Faint deformed mesh of the last snapshot, damaged CIEs by damage, failed CIEs red."""
+    """Faint deformed mesh of the last snapshot, damaged CIEs by damage, failed CIEs coloured
+    (by mode where stored). Returns (damage collection or None, failed count, by mode)."""
     last = _last_snapshot(ds)
     if last is None or "cie_damage" not in ds:
         _no_data(ax, "no snapshot with CIE damage")
-        return None, 0
+        return None, 0, False
     position = ds["node_position"].values[last]
     quads = position[ds["element_nodes"].values]
     mesh = PolyCollection(quads, facecolors="0.93", edgecolors="0.75", linewidths=0.2,
@@ -426,8 +442,8 @@ def _draw_crack_map(ax, ds: xr.Dataset):
     damaged.set_clim(0.0, 1.0)
     damaged.set_gid("damaged_cie")
     ax.add_collection(damaged)
-    cracks = LineCollection(segments[failed], colors=ASSEMBLY_COLOURS["breakable"],
-                            linewidths=1.6)
+    colours, by_mode = _failed_colours(ds, last, failed)
+    cracks = LineCollection(segments[failed], colors=colours, linewidths=1.6)
     cracks.set_gid("failed_cie")
     ax.add_collection(cracks)
     ax.set_aspect("equal")
@@ -435,15 +451,16 @@ def _draw_crack_map(ax, ds: xr.Dataset):
     units = ds["node_position"].attrs.get("units", "m")
     ax.set_xlabel(f"x ({units})")
     ax.set_ylabel(f"y ({units})")
-    return damaged, int(failed.sum())
+    return damaged, int(failed.sum()), by_mode
 
 
 def plot_crack_maps(runs: Mapping[str, xr.Dataset]):
     """Crack map at the end of every breakable run: one panel per (replicate, sigma_3).
 
-    The run files hold each CIE's damage per snapshot but not its failure mode (only the
-    per-mode *counts* are recorded), so failed CIEs (damage 1) are drawn in red and partly
-    damaged ones coloured by damage.
+    The run files written so far hold each CIE's damage per snapshot but not its failure mode
+    (only the per-mode *counts* are recorded), so failed CIEs (damage 1) are drawn in red; a
+    run file with a ``cie_failure_mode`` (snapshot, cie) variable gets them coloured by mode
+    (tension orange, shear purple). Partly damaged CIEs are coloured by damage.
 
     Returns
     -------
@@ -460,11 +477,12 @@ def plot_crack_maps(runs: Mapping[str, xr.Dataset]):
     if not indexed:
         _no_data(axes[0, 0], "no breakable run")
         return figure, "Crack maps: no breakable run was given."
-    mappable = None
+    mappable, modes = None, []
     for (_, pressure, replicate), (_, ds) in indexed.items():
         ax = axes[replicates.index(replicate), pressures.index(pressure)]
-        drawn, n_failed = _draw_crack_map(ax, ds)
+        drawn, n_failed, by_mode = _draw_crack_map(ax, ds)
         mappable = drawn if drawn is not None else mappable
+        modes.append(by_mode)
         ax.set_title(f"sigma_3 = {_kpa(pressure)}, replicate {replicate}: "
                      f"{n_failed} failed", fontsize=9)
     for ax in axes.flat:
@@ -473,11 +491,16 @@ def plot_crack_maps(runs: Mapping[str, xr.Dataset]):
     if mappable is not None:
         figure.colorbar(mappable, ax=axes, shrink=0.8,
                         label=_label(ds["cie_damage"], "CIE damage"))
+    if all(modes):
+        failed_text = ("failed cohesive interface elements (damage 1) coloured by the mode "
+                       "that initiated their failure (tension orange, shear purple)")
+    else:
+        failed_text = ("failed cohesive interface elements (damage 1) in red (the run files "
+                       "do not store each CIE's failure mode, so the cracks are not split by "
+                       "mode here; the counts by mode are in the breakage figures)")
     caption = ("Crack maps at the last snapshot of each breakable run "
-               f"({_run_list(v[0] for v in indexed.values())}): deformed mesh in grey, failed "
-               "cohesive interface elements (damage 1) in red, partly damaged ones coloured "
-               "by damage. The run files do not store each CIE's failure mode, so the cracks "
-               "are not split by mode here (the counts by mode are in the breakage figures).")
+               f"({_run_list(v[0] for v in indexed.values())}): deformed mesh in grey, "
+               f"{failed_text}; partly damaged CIEs coloured by damage (blue scale).")
     return figure, caption
 
 

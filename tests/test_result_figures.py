@@ -7,15 +7,16 @@ import math
 import numpy as np
 import pytest
 import xarray as xr
+from matplotlib.colors import to_hex
 
 from analysis.breakage import EINAV_FRACTAL_EXPONENT
 from analysis.combine import combine_runs
 from analysis.plotting import axis_label
-from analysis.result_figures import (ENERGY_STACK, RESULT_FIGURE_STEMS, plot_breakage_strain,
-                                     plot_breakage_work, plot_crack_maps, plot_energy_budget,
-                                     plot_final_breakage, plot_friction_angles,
-                                     plot_size_distributions, plot_stress_strain,
-                                     write_result_figures)
+from analysis.result_figures import (ENERGY_STACK, MODE_COLOURS, RESULT_FIGURE_STEMS,
+                                     plot_breakage_strain, plot_breakage_work, plot_crack_maps,
+                                     plot_energy_budget, plot_final_breakage,
+                                     plot_friction_angles, plot_size_distributions,
+                                     plot_stress_strain, write_result_figures)
 from fdem_core.config import load_config
 
 CONFIG = load_config(overrides={"biaxial.final_axial_strain": 0.02,
@@ -234,6 +235,7 @@ def test_crack_maps_draw_one_segment_per_failed_cie(synthetic):
         first = by_gid["failed_cie"].get_segments()[0]
         np.testing.assert_allclose(first, [[UNIT, 0.0], [UNIT, 0.98 * UNIT]])
     assert "failure mode" in caption
+    assert {to_hex(c) for c in by_gid["failed_cie"].get_colors()} == {"#d62728"}
 
 
 def test_size_distributions_before_and_after_per_pressure(synthetic):
@@ -300,3 +302,16 @@ def test_two_runs_of_one_cell_are_refused(synthetic):
     run = runs["breakable/sigma3_kPa~500/replicate~0"]
     with pytest.raises(ValueError, match="both assembly breakable"):
         plot_crack_maps({"a": run, "b": run})
+
+
+def test_crack_maps_colour_failed_cies_by_mode_where_the_file_has_it(synthetic):
+    _, runs = synthetic
+    run = runs["breakable/sigma3_kPa~500/replicate~0"].copy()
+    # the 3 failed CIEs: tension, shear, tension; the rest intact (0)
+    run["cie_failure_mode"] = (("snapshot", "cie"), np.array([[0] * 8,
+                                                              [1, 2, 1, 0, 0, 0, 0, 0]]))
+    figure, caption = plot_crack_maps({"with_modes": run})
+    cracks = next(c for c in figure.axes[0].collections if c.get_gid() == "failed_cie")
+    colours = [to_hex(c) for c in cracks.get_colors()]
+    assert colours == [MODE_COLOURS["tensile"], MODE_COLOURS["shear"], MODE_COLOURS["tensile"]]
+    assert "tension orange, shear purple" in caption
