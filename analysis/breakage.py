@@ -29,7 +29,10 @@ Work per unit area (breakage against input work): the run files record the exter
 unit thickness (J/m); divided by the sample area at the start of shear (m²) it is J/m³, the
 input energy per unit volume. That area is ``A0 = A_solid (1 + e0)`` (DESIGN §2: void ratio
 ``e = (A - A_solid) / A_solid``) with ``e0`` the first record's void ratio and ``A_solid`` the
-element area of the first snapshot (the start of shear), see :func:`sample_area`.
+element area of the first snapshot (the start of shear), see :func:`sample_area`. The
+breakage figure (:func:`analysis.result_figures.shear_work_density`) takes the work done since
+the start of shear: the consolidation work before it is mostly taken by the damping of the
+compaction and would shift every curve by an amount unrelated to the shearing.
 
 Curves are step functions of the discrete fragment sizes, so both indices are computed exactly
 (no sampling of the curve).
