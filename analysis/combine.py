@@ -104,7 +104,13 @@ def run_summary(ds: xr.Dataset, config: Mapping) -> dict:
         finest = float(equivalent_diameter(area.mean()))
         summary["relative_breakage"] = hardin_relative_breakage(before, after, finest)
         summary["marsal_breakage"] = marsal_breakage(before, after, analysis["sieves"])
-        summary["einav_breakage"] = einav_relative_breakage(before, after, finest)
+        try:
+            summary["einav_breakage"] = einav_relative_breakage(before, after, finest)
+        except ValueError:
+            # A sample graded finer than the fractal ultimate grading has no potential
+            # breakage in Einav's sense: the index is undefined (NaN), like other metrics
+            # a run cannot define, rather than the end of the whole combine.
+            summary["einav_breakage"] = float("nan")
     return summary
 
 
