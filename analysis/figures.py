@@ -34,6 +34,7 @@ from .assembly_figures import plot_assembly, plot_cie_insertion
 from .combine import run_key
 from .law_figure import write_law_figures
 from .network_figures import write_network_figures
+from .result_figures import write_result_figures
 from .plotting import FigureFile, save_figure
 
 __all__ = ["FIGURE_WRITERS", "MANIFEST_NAME", "read_manifest", "rst_escape", "run_id",
@@ -103,6 +104,7 @@ def write_assembly_run_figures(combined: xr.Dataset | None, runs: Mapping[str, x
 FIGURE_WRITERS: list[Callable[..., list[FigureFile]]] = [
     write_assembly_run_figures,
     write_law_figures,
+    write_result_figures,
     write_network_figures,
 ]
 

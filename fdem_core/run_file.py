@@ -84,6 +84,9 @@ SNAPSHOT_VARIABLES = {
     "cie_damage": (("snapshot", "cie"), "1", "damage of each cohesive interface element"),
     "cie_fracture_energy": (("snapshot", "cie"), "J m-1",
                             "fracture energy dissipated by each cohesive interface element"),
+    "cie_failure_mode": (("snapshot", "cie"), "1",
+                         "damage initiation mode of each cohesive interface element: 0 not "
+                         "initiated, 1 tension, 2 shear"),
     "fragment_id": (("snapshot", "element"), "1", "fragment of each element (zero-based)"),
     "contact_count": (("snapshot",), "1", "number of contacts in the snapshot"),
     "contact_body_a": (("contact",), "1", "particle of the contact's slave node"),
@@ -135,7 +138,7 @@ _CONTACT_FIELDS = {"contact_body_a": "body_a", "contact_body_b": "body_b", "cont
                    "contact_tangential_force": "tangential_force"}
 _INTEGER_NAMES = {"step", "broken_cie", "broken_cie_tensile", "broken_cie_shear", "n_fragments",
                   "snapshot_step", "snapshot_is_peak", "fragment_id", "contact_count",
-                  "contact_body_a", "contact_body_b"}
+                  "contact_body_a", "contact_body_b", "cie_failure_mode"}
 
 
 @dataclass
@@ -156,6 +159,9 @@ class Snapshot:
     cie_damage : ndarray, shape (n_cie,)
     cie_fracture_energy : ndarray, shape (n_cie,)
         J/m; their sum is the ledger's ``fracture_energy``.
+    cie_failure_mode : ndarray of int8, shape (n_cie,)
+        How damage initiated in each CIE: 0 not yet, 1 tension, 2 shear (a failed CIE's mode
+        is the one the ``broken_cie_tensile`` / ``broken_cie_shear`` records count).
     fragment_id : ndarray of int64, shape (n_elements,)
     contacts : dict of ndarray
         As :meth:`fdem_core.simulation.Simulation.contacts`.
@@ -170,6 +176,7 @@ class Snapshot:
     cie_fracture_energy: np.ndarray
     fragment_id: np.ndarray
     contacts: dict
+    cie_failure_mode: np.ndarray | None = None
 
 
 def take_snapshot(sim, axial_strain: float, is_peak: bool = False) -> Snapshot:
@@ -183,7 +190,8 @@ def take_snapshot(sim, axial_strain: float, is_peak: bool = False) -> Snapshot:
                     cie_fracture_energy=sim.cie_dissipated_energy,
                     fragment_id=sim.fragment_id(),
                     contacts={key: np.asarray(value).copy()
-                              for key, value in sim.contacts().items()})
+                              for key, value in sim.contacts().items()},
+                    cie_failure_mode=sim.cie_failure_mode.copy())
 
 
 def _variable(dims, values, units, long_name, integer):
@@ -223,6 +231,8 @@ def _snapshot_variables(snapshots: Sequence[Snapshot], breakable: bool) -> dict:
     if breakable:
         stacked["cie_damage"] = np.stack([s.cie_damage for s in snapshots])
         stacked["cie_fracture_energy"] = np.stack([s.cie_fracture_energy for s in snapshots])
+        if all(s.cie_failure_mode is not None for s in snapshots):
+            stacked["cie_failure_mode"] = np.stack([s.cie_failure_mode for s in snapshots])
     for name, field in _CONTACT_FIELDS.items():
         stacked[name] = np.concatenate([np.asarray(s.contacts[field]) for s in snapshots])
     out = {}

@@ -153,6 +153,12 @@ def test_fracture_energy_is_the_sum_over_cies(runs):
     # the end snapshot is the last record's state
     assert int(b.snapshot_step[-1]) == int(b.step[-1])
     assert int(np.sum(b.cie_damage.values[-1] >= 1.0)) == int(b.broken_cie[-1])
+    # the initiation mode of each failed CIE adds up to the records' split by mode
+    failed = b.cie_damage.values[-1] >= 1.0
+    mode = b.cie_failure_mode.values[-1]
+    assert np.all(mode[failed] > 0)
+    assert int(np.sum(mode[failed] == 1)) == int(b.broken_cie_tensile[-1])
+    assert int(np.sum(mode[failed] == 2)) == int(b.broken_cie_shear[-1])
 
 
 def test_bad_input_fails_clearly_and_writes_nothing(tmp_path, runs):
