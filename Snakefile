@@ -83,6 +83,7 @@ rule all:
         "results/summary.csv",
         "results/figures",
         "reports/report.html",
+        "results/vtk",
 
 
 rule assemble:
@@ -210,3 +211,17 @@ rule report:
         "{PYTHON} -m analysis report --combined {input.combined} --summary {input.summary}"
         " --figures {input.figures}/manifest.json --config {input.config} --out {output}"
         " > {log} 2>&1"
+
+
+# Every snapshot of every run as VTK files for ParaView (python -m analysis vtk): the elements
+# with their stresses, particle and fragment ids, the CIEs with their damage, and a .pvd time
+# series per run and kind.
+rule vtk:
+    input:
+        expand(RUN, assembly=ASSEMBLIES, sigma3_kPa=PRESSURES, replicate=REPLICATES),
+    output:
+        directory("results/vtk"),
+    log:
+        "logs/vtk.log",
+    shell:
+        "{PYTHON} -m analysis vtk --out {output} {input} > {log} 2>&1"

@@ -27,6 +27,7 @@ import pandas as pd
 
 from fdem_core.files import write_text_atomically
 
+from .metrics import REPLICATE_KEYS, replicate_statistics
 from .plotting import FigureFile
 
 __all__ = ["figure_anchor", "provenance", "render_report", "summary_html", "write_report"]
@@ -170,6 +171,14 @@ def render_report(figures: Sequence[FigureFile], summary: pd.DataFrame | None,
     else:
         body.append(f"<p>One row per run ({len(summary)} runs).</p>")
         body.append(f'<div class="table-wrap">{summary_html(summary, units)}</div>')
+        if set(REPLICATE_KEYS) <= set(summary.columns):
+            across = replicate_statistics(summary.drop(columns=["run_file"], errors="ignore"))
+            across_units = {f"{name}_{kind}": unit for name, unit in (units or {}).items()
+                            for kind in ("mean", "std")}
+            body.append('<h3 id="replicates">Across replicates</h3><p>Mean and sample '
+                        'standard deviation over the replicates of each assembly and confining '
+                        'pressure (a single replicate has no spread: –).</p>')
+            body.append(f'<div class="table-wrap">{summary_html(across, across_units)}</div>')
     body.append("</section>")
 
     body.append('<section id="configuration"><h2>Configuration</h2>')

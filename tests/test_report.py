@@ -141,6 +141,25 @@ def test_report_refuses_a_figure_without_png(tmp_path):
         render_report([svg_only], None, None, {})
 
 
+def test_report_shows_the_replicate_statistics(manifest):
+    path, _ = manifest
+    summary = pd.DataFrame({"assembly": ["breakable"] * 3 + ["unbreakable"],
+                            "confining_pressure": [1e6] * 4, "replicate": [0, 1, 2, 0],
+                            "peak_friction_angle": [40.0, 42.0, 44.0, 50.0],
+                            "run_file": ["a.nc", "b.nc", "c.nc", "d.nc"]})
+    document = render_report(read_manifest(path), summary, None, {},
+                             units={"peak_friction_angle": "degree"})
+    parsed = Parsed(document)
+    assert "replicates" in parsed.ids
+    text = "".join(parsed.text)
+    assert "peak_friction_angle_mean (degree)" in text
+    assert "peak_friction_angle_std (degree)" in text
+    assert "n_replicates" in text
+    # breakable: mean 42, spread 2; unbreakable: one replicate, no spread
+    table = document[document.index('id="replicates"'):]
+    assert "<td>42</td>" in table and "<td>2</td>" in table and "<td>–</td>" in table
+
+
 def test_summary_table_shows_missing_values():
     table = summary_html(pd.DataFrame({"x": [1.0, np.nan]}), {"x": "m"})
     assert "x (m)" in table and "–" in table

@@ -54,7 +54,8 @@ def test_dry_run_of_the_default_configuration(tmp_path):
     assert len(pressures) >= 3
     counts = job_counts(done.stdout + done.stderr)
     assert counts == {"assemble": 1, "compact": 1, "pair": 1, "biaxial": 2 * len(pressures),
-                      "combine": 1, "figures": 1, "report": 1, "all": 1}
+                      "combine": 1, "figures": 1, "report": 1, "vtk": 1,
+                      "all": 1}
     # the rule's wildcards carry the pressure in kPa, the command gets it in Pa
     done = snakemake(tmp_path, "-n", "-p", "--cores", "2", "--forcerun", "biaxial")
     assert "sigma3_kPa~500/" in done.stdout
@@ -242,6 +243,25 @@ def test_snakemake_report_of_the_tiny_workflow(tiny_workflow, tmp_path):
 
 
 @pytest.mark.slow
+def test_tiny_workflow_exports_every_snapshot_to_vtk(tiny_workflow):
+    import meshio
+
+    folder = tiny_workflow / "results" / "vtk"
+    for run in sorted((tiny_workflow / "results" / "runs").glob("*/*/*.nc")):
+        with xr.open_dataset(run) as ds:
+            n_snapshot, n_element = ds.sizes["snapshot"], ds.sizes["element"]
+            breakable = "cie" in ds.dims
+        stem = "_".join(run.relative_to(tiny_workflow / "results" / "runs").with_suffix("").parts)
+        elements = sorted(folder.glob(f"{stem}_elements_*.vtu"))
+        assert len(elements) == n_snapshot, (stem, sorted(p.name for p in folder.iterdir()))
+        assert (folder / f"{stem}_elements.pvd").exists()
+        mesh = meshio.read(elements[-1])
+        assert sum(len(block.data) for block in mesh.cells) == n_element
+        assert "element_stress" in mesh.cell_data
+        assert (folder / f"{stem}_cies.pvd").exists() == breakable
+
+
+@pytest.mark.slow
 @pytest.mark.parametrize("assembly", ["breakable", "unbreakable"])
 def test_tiny_particle_stresses_add_up_to_the_sample_stress(tiny_workflow, assembly):
     """With voids stress-free, sum_p A_p sigma_p / A equals the boundary stress in statics: at
@@ -322,7 +342,8 @@ def test_killed_biaxial_job_resumes_on_the_next_run(tiny_workflow):
     downstream = ["results/biaxial.nc", "results/summary.csv", "reports/report.html"]
     for name in [run_file, *downstream]:
         (tiny_workflow / name).unlink()
-    shutil.rmtree(tiny_workflow / "results" / "figures")
+    for folder in ("figures", "vtk"):
+        shutil.rmtree(tiny_workflow / "results" / folder)
     checkpoint = Path(str(target) + ".checkpoint")
     runner = subprocess.Popen([*SNAKEMAKE, "--directory", str(tiny_workflow), "--cores", "1",
                                run_file, "--configfile", str(TINY)],
@@ -348,3 +369,4 @@ def test_killed_biaxial_job_resumes_on_the_next_run(tiny_workflow):
         np.testing.assert_array_equal(ds.deviatoric_stress.values, before)
     assert not checkpoint.exists()
     assert all((tiny_workflow / name).exists() for name in downstream)
+    assert (tiny_workflow / "results" / "vtk").is_dir()
