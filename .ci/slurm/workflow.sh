@@ -16,13 +16,14 @@ mkdir -p "$work"
 timeout -k 30 2400 .venv/bin/python -m snakemake -s Snakefile --directory "$work" \
     --workflow-profile config/profiles/slurm --configfile config/tiny.yaml --jobs 4
 squeue -h | grep . && { echo "jobs still queued" >&2; exit 1; } || true
-# Every job of the tiny workflow but `all` (assemble, compact, pair, 4 x biaxial, combine) went
-# through SLURM and completed there.
+# Every job of the tiny workflow but `all` (assemble, compact, pair, 4 x biaxial, combine,
+# figures, report, vtk) went through SLURM and completed there.
 sacct -n -X -o JobID,State | tee "$base/sacct.txt"
 completed=$(grep -c COMPLETED "$base/sacct.txt" || true)
-if [ "$completed" -lt 8 ] || grep -vq COMPLETED "$base/sacct.txt"; then
-  echo "expected 8 completed SLURM jobs, sacct says:" >&2; cat "$base/sacct.txt" >&2; exit 1
+if [ "$completed" -lt 11 ] || grep -vq COMPLETED "$base/sacct.txt"; then
+  echo "expected 11 completed SLURM jobs, sacct says:" >&2; cat "$base/sacct.txt" >&2; exit 1
 fi
-FDEM_WORKFLOW_DIR="$work" .venv/bin/python -m pytest -q tests/test_workflow.py \
-    -k "tiny_workflow_dataset or tiny_workflow_summary or rerun_after_success"
+checks="tiny_workflow_dataset or tiny_workflow_summary or rerun_after_success"
+checks="$checks or tiny_workflow_report or exports_every_snapshot"
+FDEM_WORKFLOW_DIR="$work" .venv/bin/python -m pytest -q tests/test_workflow.py -k "$checks"
 echo "SLURM workflow: ok"
