@@ -239,7 +239,9 @@ def test_snakemake_report_of_the_tiny_workflow(tiny_workflow, tmp_path):
     manifest = json.loads((tiny_workflow / "results" / "figures" / "manifest.json").read_text())
     for entry in manifest:
         assert f'"labels": {{"figure": "{entry["stem"]}"}}' in text
-        assert html.escape(entry["caption"].split(":")[0], quote=False) in text
+        # the caption as HTML, inside the report's JavaScript data (non-ASCII as \uXXXX)
+        shown = json.dumps(html.escape(entry["caption"].split(":")[0], quote=False))[1:-1]
+        assert shown in text, shown
 
 
 @pytest.mark.slow
