@@ -4,10 +4,10 @@
 # its health checks, and still shows the breakable/unbreakable difference. Every key not given
 # here takes the package default documented in config.schema.yaml (meaning, unit, range, why).
 # Not paper scale (config/paper.yaml is): one replicate of a small assembly, coarse meshes.
-# Measured (2026-12-15, the project's shared 2-core machine, other work running beside it): all
-# 11 jobs in 32.6 min of wall time, the biaxial jobs getting 15-70 % of a core (benchmarks/*.tsv,
-# mean_load); 960 CPU-seconds in all, the longest job 340 s: so about 8-10 minutes on two free
-# cores. Peak q at 0.5 / 1 / 2 MPa: breakable 6.1 / 10.1 / 12.4 MPa (104 / 440 / 487 CIEs
+# Measured (2026-12-15, the project's shared 2-core machine): `make run` from a fresh clone,
+# creating the environment, in 13.2 min (the workflow itself 12.3 min) while the test suite ran
+# beside it; an earlier run of the six biaxial jobs with more work beside them took 32.6 min,
+# the jobs getting 15-70 % of a core (benchmarks/*.tsv, mean_load), 960 CPU-seconds in all. Peak q at 0.5 / 1 / 2 MPa: breakable 6.1 / 10.1 / 12.4 MPa (104 / 440 / 487 CIEs
 # broken), unbreakable 6.7 / 27.6 / 37.7 MPa; energy-balance error below 1.3 % of the work.
 assembly:
   # 24 Voronoi grains (about 20 mm) in the default 0.1 m box instead of the package default 40:
