@@ -24,6 +24,7 @@ from collections.abc import Mapping
 import numpy as np
 import xarray as xr
 from matplotlib.collections import LineCollection, PolyCollection
+from matplotlib.lines import Line2D
 from matplotlib.ticker import FuncFormatter
 
 from fdem_core.assembly_io import element_areas
@@ -457,10 +458,10 @@ def _draw_crack_map(ax, ds: xr.Dataset):
 def plot_crack_maps(runs: Mapping[str, xr.Dataset]):
     """Crack map at the end of every breakable run: one panel per (replicate, sigma_3).
 
-    The run files written so far hold each CIE's damage per snapshot but not its failure mode
-    (only the per-mode *counts* are recorded), so failed CIEs (damage 1) are drawn in red; a
-    run file with a ``cie_failure_mode`` (snapshot, cie) variable gets them coloured by mode
-    (tension orange, shear purple). Partly damaged CIEs are coloured by damage.
+    Failed CIEs (damage 1) are coloured by the mode that initiated them (run files store
+    ``cie_failure_mode`` per snapshot: tension orange, shear purple, with a legend); run files
+    written before that variable existed get them in red. Partly damaged CIEs are coloured by
+    damage.
 
     Returns
     -------
@@ -492,6 +493,10 @@ def plot_crack_maps(runs: Mapping[str, xr.Dataset]):
         figure.colorbar(mappable, ax=axes, shrink=0.8,
                         label=_label(ds["cie_damage"], "CIE damage"))
     if all(modes):
+        handles = [Line2D([], [], color=MODE_COLOURS[mode], linewidth=1.6, label=label)
+                   for mode, label in (("tensile", "failed in tension"),
+                                       ("shear", "failed in shear"))]
+        axes.flat[0].legend(handles=handles, fontsize=7, loc="upper left")
         failed_text = ("failed cohesive interface elements (damage 1) coloured by the mode "
                        "that initiated their failure (tension orange, shear purple)")
     else:

@@ -315,3 +315,6 @@ def test_crack_maps_colour_failed_cies_by_mode_where_the_file_has_it(synthetic):
     colours = [to_hex(c) for c in cracks.get_colors()]
     assert colours == [MODE_COLOURS["tensile"], MODE_COLOURS["shear"], MODE_COLOURS["tensile"]]
     assert "tension orange, shear purple" in caption
+    legend = figure.axes[0].get_legend()
+    assert [text.get_text() for text in legend.get_texts()] == ["failed in tension",
+                                                                "failed in shear"]
