@@ -6,8 +6,8 @@ own, with the arrays of a :class:`~fdem_core.simulation.Simulation` in a given s
 that is the driver's loop for that phase (same kernels, same ``prange``), repeated and timed from
 Python:
 
-* ``bulk``: internal forces of the quads (:func:`fdem_core.bulk._quad_force`);
-* ``cohesive``: CIE forces (:func:`fdem_core.cohesive._cie_force`, on a copy of the CIE state,
+* ``bulk``: internal forces of the quads (:func:`fdem_core.bulk._quad_forces`);
+* ``cohesive``: CIE forces (:func:`fdem_core.cohesive._cie_forces`, on a copy of the CIE state,
   so repeating it changes nothing the caller sees);
 * ``gather``: the per-node sum of element and CIE corner forces;
 * ``contact_narrow``: node-to-segment and node-to-wall forces of the current pair list;
@@ -27,10 +27,10 @@ import time
 import numpy as np
 from numba import njit, prange
 
-from .bulk import _quad_force
-from .cohesive import _cie_force
-from .contact import _build_candidates, _segment_contact, _wall_contact
-from .solver import _gathered_force
+from .bulk import _quad_forces
+from .cohesive import _cie_forces
+from .contact import _build_candidates, _segment_contacts, _wall_contacts
+from .solver import BLOCK, _gathered_forces
 
 __all__ = ["phase_times"]
 
@@ -40,11 +40,14 @@ def _bulk_phase(repeats, position, velocity, element_nodes, shape_gradient, elem
                 hourglass_vector, lame_lambda, shear_modulus, hourglass_coefficient, beta,
                 element_force, element_stress, element_strain_energy, element_damping_power):
     for _ in range(repeats):
-        for e in prange(element_nodes.shape[0]):
-            _quad_force(e, position, velocity, element_nodes, shape_gradient, element_area,
-                        hourglass_vector, lame_lambda[e], shear_modulus[e],
-                        hourglass_coefficient, beta, element_force, element_stress,
-                        element_strain_energy, element_damping_power)
+        n_elements = element_nodes.shape[0]
+        for b in prange((n_elements + BLOCK - 1) // BLOCK):
+            first = b * BLOCK
+            last = min(first + BLOCK, n_elements)
+            _quad_forces(first, last, position, velocity, element_nodes, shape_gradient,
+                         element_area, hourglass_vector, lame_lambda, shear_modulus,
+                         hourglass_coefficient, beta, element_force, element_stress,
+                         element_strain_energy, element_damping_power)
 
 
 @njit(parallel=True, cache=True)
@@ -57,26 +60,29 @@ def _cohesive_phase(repeats, step, position, velocity, cie_nodes, cie_weight, kn
                     cie_fracture_energy, cie_friction_energy, cie_elastic_energy,
                     cie_damping_power, cie_force):
     for _ in range(repeats):
-        for c in prange(cie_nodes.shape[0]):
-            _cie_force(c, step, position, velocity, cie_nodes, cie_weight, kn0, ks0,
-                       tensile_strength, cohesion, tan_phi, g1, g2, mixed_law, mixed_exponent,
-                       friction, beta, release_fraction,
-                       point_initiated, point_damage, point_dm0, point_teff0, point_dmf,
-                       point_dm_max, point_slip, point_traction, point_separation,
-                       point_released, cie_failure_step, cie_failure_mode, cie_released,
-                       cie_fracture_energy, cie_friction_energy, cie_elastic_energy,
-                       cie_damping_power, cie_force)
+        for b in prange((cie_nodes.shape[0] + BLOCK - 1) // BLOCK):
+            first = b * BLOCK
+            last = min(first + BLOCK, cie_nodes.shape[0])
+            _cie_forces(first, last, step, position, velocity, cie_nodes, cie_weight, kn0, ks0,
+                        tensile_strength, cohesion, tan_phi, g1, g2, mixed_law, mixed_exponent,
+                        friction, beta, release_fraction,
+                        point_initiated, point_damage, point_dm0, point_teff0, point_dmf,
+                        point_dm_max, point_slip, point_traction, point_separation,
+                        point_released, cie_failure_step, cie_failure_mode, cie_released,
+                        cie_fracture_energy, cie_friction_energy, cie_elastic_energy,
+                        cie_damping_power, cie_force)
 
 
 @njit(parallel=True, cache=True)
 def _gather_phase(repeats, node_elem_ptr, node_elem_entry, node_cie_ptr, node_cie_entry,
                   element_force, cie_force, internal_force):
     for _ in range(repeats):
-        for i in prange(internal_force.shape[0]):
-            fx, fy = _gathered_force(i, node_elem_ptr, node_elem_entry, node_cie_ptr,
-                                     node_cie_entry, element_force, cie_force)
-            internal_force[i, 0] = fx
-            internal_force[i, 1] = fy
+        n_nodes = internal_force.shape[0]
+        for b in prange((n_nodes + BLOCK - 1) // BLOCK):
+            first = b * BLOCK
+            last = min(first + BLOCK, n_nodes)
+            _gathered_forces(first, last, node_elem_ptr, node_elem_entry, node_cie_ptr,
+                             node_cie_entry, element_force, cie_force, internal_force)
 
 
 @njit(parallel=True, cache=True)
@@ -90,20 +96,22 @@ def _narrow_phase(repeats, dt, position, velocity, mass, contact_nodes, node_tri
                   wall_ft_old, wall_ft_new, wall_node_force, wall_node_energy,
                   wall_node_dissipation, wall_node_dashpot_force):
     for _ in range(repeats):
-        for i in prange(contact_nodes.shape[0]):
-            _segment_contact(i, dt, position, velocity, mass, contact_nodes, node_tributary,
-                             node_size, node_body, node_seg_ptr, node_seg, pair_start,
-                             pair_seg, seg_nodes, seg_element, element_nodes, seg_body,
-                             seg_size, seg_fan_ptr, seg_fan, normal_penalty,
-                             tangential_penalty, friction,
-                             contact_damping, pair_ft_old, pair_ft_new, pair_force, pair_xi,
-                             pair_gap, pair_state, pair_energy, pair_dissipation,
-                             pair_dashpot_force)
-            _wall_contact(i, dt, position, velocity, mass, contact_nodes, node_tributary,
-                          node_size, wall_point, wall_normal, wall_velocity, wall_friction,
-                          normal_penalty, tangential_penalty, contact_damping, wall_ft_old,
-                          wall_ft_new, wall_node_force, wall_node_energy,
-                          wall_node_dissipation, wall_node_dashpot_force)
+        n_contact = contact_nodes.shape[0]
+        for b in prange((n_contact + BLOCK - 1) // BLOCK):
+            first = b * BLOCK
+            last = min(first + BLOCK, n_contact)
+            _segment_contacts(first, last, dt, position, velocity, mass, contact_nodes,
+                              node_tributary, node_size, node_body, node_seg_ptr, node_seg,
+                              pair_start, pair_seg, seg_nodes, seg_element, element_nodes,
+                              seg_body, seg_size, seg_fan_ptr, seg_fan, normal_penalty,
+                              tangential_penalty, friction, contact_damping, pair_ft_old,
+                              pair_ft_new, pair_force, pair_xi, pair_gap, pair_state,
+                              pair_energy, pair_dissipation, pair_dashpot_force)
+            _wall_contacts(first, last, dt, position, velocity, mass, contact_nodes,
+                           node_tributary, node_size, wall_point, wall_normal, wall_velocity,
+                           wall_friction, normal_penalty, tangential_penalty, contact_damping,
+                           wall_ft_old, wall_ft_new, wall_node_force, wall_node_energy,
+                           wall_node_dissipation, wall_node_dashpot_force)
 
 
 @njit(parallel=True, cache=True)

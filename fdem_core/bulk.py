@@ -24,8 +24,9 @@ which in 2D equals both the one-point-quadrature gradient and the mean gradient)
 The returned force is the internal (resisting) force ``f_int = dU/dx`` plus damping; the solver
 computes ``a = (f_ext - f_int) / m``. Tension is positive.
 
-The per-element kernel :func:`_quad_force` is a plain ``@njit`` function meant to be called from
-the time-step driver's ``prange`` loop; it writes only element ``e``'s slots of its outputs.
+The element kernel :func:`_quad_forces` is a plain ``@njit`` function that the time-step driver
+calls on blocks of elements inside its ``prange`` loop; it writes only its elements' slots of its
+outputs.
 """
 
 import numpy as np
@@ -100,118 +101,124 @@ def _quad_geometry(reference_position, element_nodes, shape_gradient, element_ar
 
 
 @njit(cache=True)
-def _quad_force(e, position, velocity, element_nodes, shape_gradient, element_area,
-                hourglass_vector, lame_lambda, shear_modulus, hourglass_coefficient,
-                damping_beta, element_force, element_stress, element_strain_energy,
-                element_damping_power):
-    """Internal force, Cauchy stress, strain energy and damping power of element ``e``.
+def _quad_forces(first, last, position, velocity, element_nodes, shape_gradient, element_area,
+                 hourglass_vector, lame_lambda, shear_modulus, hourglass_coefficient,
+                 damping_beta, element_force, element_stress, element_strain_energy,
+                 element_damping_power):
+    """Internal force, Cauchy stress, strain energy and damping power of elements ``first`` to
+    ``last - 1``.
 
     Writes ``element_force[e]`` (4, 2) N/m, ``element_stress[e]`` (xx, yy, xy) Pa,
-    ``element_strain_energy[e]`` J/m and ``element_damping_power[e]`` W/m, and nothing else.
-    Plain (not parallel) so that it can be called inside the driver's ``prange`` loop.
+    ``element_strain_energy[e]`` J/m and ``element_damping_power[e]`` W/m of those elements,
+    and nothing else; ``lame_lambda`` and ``shear_modulus`` are per element (n_elements,) Pa.
+    Plain (not parallel) so that the driver can call it on blocks of elements inside its
+    ``prange`` loop (one call per block: a call costs more than an element).
     """
-    area = element_area[e]
-    n0 = element_nodes[e, 0]
-    x0 = position[n0, 0]
-    y0 = position[n0, 1]
-    vx0 = velocity[n0, 0]
-    vy0 = velocity[n0, 1]
+    for e in range(first, last):
+        element_lambda = lame_lambda[e]
+        element_mu = shear_modulus[e]
+        area = element_area[e]
+        n0 = element_nodes[e, 0]
+        x0 = position[n0, 0]
+        y0 = position[n0, 1]
+        vx0 = velocity[n0, 0]
+        vy0 = velocity[n0, 1]
 
-    # Gradients from positions relative to corner 0. Since sum_a B_a = 0 and sum_a gamma_a = 0
-    # this equals sum_a x_a B_a, without the cancellation of large absolute coordinates.
-    f00 = 0.0
-    f01 = 0.0
-    f10 = 0.0
-    f11 = 0.0
-    fd00 = 0.0
-    fd01 = 0.0
-    fd10 = 0.0
-    fd11 = 0.0
-    q0 = 0.0
-    q1 = 0.0
-    qd0 = 0.0
-    qd1 = 0.0
-    grad_sq = 0.0
-    for a in range(4):
-        node = element_nodes[e, a]
-        dx = position[node, 0] - x0
-        dy = position[node, 1] - y0
-        dvx = velocity[node, 0] - vx0
-        dvy = velocity[node, 1] - vy0
-        b0 = shape_gradient[e, a, 0]
-        b1 = shape_gradient[e, a, 1]
-        g = hourglass_vector[e, a]
-        f00 += dx * b0
-        f01 += dx * b1
-        f10 += dy * b0
-        f11 += dy * b1
-        fd00 += dvx * b0
-        fd01 += dvx * b1
-        fd10 += dvy * b0
-        fd11 += dvy * b1
-        q0 += g * dx
-        q1 += g * dy
-        qd0 += g * dvx
-        qd1 += g * dvy
-        grad_sq += b0 * b0 + b1 * b1
+        # Gradients from positions relative to corner 0. Since sum_a B_a = 0 and sum_a gamma_a = 0
+        # this equals sum_a x_a B_a, without the cancellation of large absolute coordinates.
+        f00 = 0.0
+        f01 = 0.0
+        f10 = 0.0
+        f11 = 0.0
+        fd00 = 0.0
+        fd01 = 0.0
+        fd10 = 0.0
+        fd11 = 0.0
+        q0 = 0.0
+        q1 = 0.0
+        qd0 = 0.0
+        qd1 = 0.0
+        grad_sq = 0.0
+        for a in range(4):
+            node = element_nodes[e, a]
+            dx = position[node, 0] - x0
+            dy = position[node, 1] - y0
+            dvx = velocity[node, 0] - vx0
+            dvy = velocity[node, 1] - vy0
+            b0 = shape_gradient[e, a, 0]
+            b1 = shape_gradient[e, a, 1]
+            g = hourglass_vector[e, a]
+            f00 += dx * b0
+            f01 += dx * b1
+            f10 += dy * b0
+            f11 += dy * b1
+            fd00 += dvx * b0
+            fd01 += dvx * b1
+            fd10 += dvy * b0
+            fd11 += dvy * b1
+            q0 += g * dx
+            q1 += g * dy
+            qd0 += g * dvx
+            qd1 += g * dvy
+            grad_sq += b0 * b0 + b1 * b1
 
-    # Green strain (symmetric; E_zz = 0 in plane strain).
-    e00 = 0.5 * (f00 * f00 + f10 * f10 - 1.0)
-    e11 = 0.5 * (f01 * f01 + f11 * f11 - 1.0)
-    e01 = 0.5 * (f00 * f01 + f10 * f11)
-    # Green strain rate Edot = sym(F^T Fdot).
-    ed00 = f00 * fd00 + f10 * fd10
-    ed11 = f01 * fd01 + f11 * fd11
-    ed01 = 0.5 * (f00 * fd01 + f10 * fd11 + fd00 * f01 + fd10 * f11)
+        # Green strain (symmetric; E_zz = 0 in plane strain).
+        e00 = 0.5 * (f00 * f00 + f10 * f10 - 1.0)
+        e11 = 0.5 * (f01 * f01 + f11 * f11 - 1.0)
+        e01 = 0.5 * (f00 * f01 + f10 * f11)
+        # Green strain rate Edot = sym(F^T Fdot).
+        ed00 = f00 * fd00 + f10 * fd10
+        ed11 = f01 * fd01 + f11 * fd11
+        ed01 = 0.5 * (f00 * fd01 + f10 * fd11 + fd00 * f01 + fd10 * f11)
 
-    two_mu = 2.0 * shear_modulus
-    trace_e = e00 + e11
-    s00 = lame_lambda * trace_e + two_mu * e00
-    s11 = lame_lambda * trace_e + two_mu * e11
-    s01 = two_mu * e01
-    trace_ed = ed00 + ed11
-    sd00 = damping_beta * (lame_lambda * trace_ed + two_mu * ed00)
-    sd11 = damping_beta * (lame_lambda * trace_ed + two_mu * ed11)
-    sd01 = damping_beta * (two_mu * ed01)
+        two_mu = 2.0 * element_mu
+        trace_e = e00 + e11
+        s00 = element_lambda * trace_e + two_mu * e00
+        s11 = element_lambda * trace_e + two_mu * e11
+        s01 = two_mu * e01
+        trace_ed = ed00 + ed11
+        sd00 = damping_beta * (element_lambda * trace_ed + two_mu * ed00)
+        sd11 = damping_beta * (element_lambda * trace_ed + two_mu * ed11)
+        sd01 = damping_beta * (two_mu * ed01)
 
-    # First Piola-Kirchhoff stress of the elastic and the damping parts, P = F S.
-    p00 = f00 * s00 + f01 * s01
-    p01 = f00 * s01 + f01 * s11
-    p10 = f10 * s00 + f11 * s01
-    p11 = f10 * s01 + f11 * s11
-    pd00 = f00 * sd00 + f01 * sd01
-    pd01 = f00 * sd01 + f01 * sd11
-    pd10 = f10 * sd00 + f11 * sd01
-    pd11 = f10 * sd01 + f11 * sd11
-    pt00 = p00 + pd00
-    pt01 = p01 + pd01
-    pt10 = p10 + pd10
-    pt11 = p11 + pd11
+        # First Piola-Kirchhoff stress of the elastic and the damping parts, P = F S.
+        p00 = f00 * s00 + f01 * s01
+        p01 = f00 * s01 + f01 * s11
+        p10 = f10 * s00 + f11 * s01
+        p11 = f10 * s01 + f11 * s11
+        pd00 = f00 * sd00 + f01 * sd01
+        pd01 = f00 * sd01 + f01 * sd11
+        pd10 = f10 * sd00 + f11 * sd01
+        pd11 = f10 * sd01 + f11 * sd11
+        pt00 = p00 + pd00
+        pt01 = p01 + pd01
+        pt10 = p10 + pd10
+        pt11 = p11 + pd11
 
-    hourglass_stiffness = (hourglass_coefficient * (lame_lambda + 3.0 * shear_modulus)
-                           / 24.0 * area * grad_sq)
-    hg0 = hourglass_stiffness * (q0 + damping_beta * qd0)
-    hg1 = hourglass_stiffness * (q1 + damping_beta * qd1)
-    for a in range(4):
-        b0 = shape_gradient[e, a, 0]
-        b1 = shape_gradient[e, a, 1]
-        g = hourglass_vector[e, a]
-        element_force[e, a, 0] = area * (pt00 * b0 + pt01 * b1) + hg0 * g
-        element_force[e, a, 1] = area * (pt10 * b0 + pt11 * b1) + hg1 * g
+        hourglass_stiffness = (hourglass_coefficient * (element_lambda + 3.0 * element_mu)
+                               / 24.0 * area * grad_sq)
+        hg0 = hourglass_stiffness * (q0 + damping_beta * qd0)
+        hg1 = hourglass_stiffness * (q1 + damping_beta * qd1)
+        for a in range(4):
+            b0 = shape_gradient[e, a, 0]
+            b1 = shape_gradient[e, a, 1]
+            g = hourglass_vector[e, a]
+            element_force[e, a, 0] = area * (pt00 * b0 + pt01 * b1) + hg0 * g
+            element_force[e, a, 1] = area * (pt10 * b0 + pt11 * b1) + hg1 * g
 
-    # Cauchy stress of the elastic part, sigma = P F^T / det F.
-    inv_det = 1.0 / (f00 * f11 - f01 * f10)
-    element_stress[e, 0] = (p00 * f00 + p01 * f01) * inv_det
-    element_stress[e, 1] = (p10 * f10 + p11 * f11) * inv_det
-    element_stress[e, 2] = (p00 * f10 + p01 * f11) * inv_det
+        # Cauchy stress of the elastic part, sigma = P F^T / det F.
+        inv_det = 1.0 / (f00 * f11 - f01 * f10)
+        element_stress[e, 0] = (p00 * f00 + p01 * f01) * inv_det
+        element_stress[e, 1] = (p10 * f10 + p11 * f11) * inv_det
+        element_stress[e, 2] = (p00 * f10 + p01 * f11) * inv_det
 
-    element_strain_energy[e] = (0.5 * area * (s00 * e00 + s11 * e11 + 2.0 * s01 * e01)
-                                + 0.5 * hourglass_stiffness * (q0 * q0 + q1 * q1))
+        element_strain_energy[e] = (0.5 * area * (s00 * e00 + s11 * e11 + 2.0 * s01 * e01)
+                                    + 0.5 * hourglass_stiffness * (q0 * q0 + q1 * q1))
 
-    # sum_a f_damp_a . v_a, in closed form: A0 S_d : Edot + beta k_hg |qdot|^2. The closed form
-    # is non-negative by construction for a positive-definite elasticity tensor.
-    element_damping_power[e] = (area * (sd00 * ed00 + sd11 * ed11 + 2.0 * sd01 * ed01)
-                                + damping_beta * hourglass_stiffness * (qd0 * qd0 + qd1 * qd1))
+        # sum_a f_damp_a . v_a, in closed form: A0 S_d : Edot + beta k_hg |qdot|^2. The closed form
+        # is non-negative by construction for a positive-definite elasticity tensor.
+        element_damping_power[e] = (area * (sd00 * ed00 + sd11 * ed11 + 2.0 * sd01 * ed01)
+                                    + damping_beta * hourglass_stiffness * (qd0 * qd0 + qd1 * qd1))
 
 
 @njit(cache=True)
@@ -219,12 +226,12 @@ def _quad_forces_serial(position, velocity, element_nodes, shape_gradient, eleme
                         hourglass_vector, lame_lambda, shear_modulus, hourglass_coefficient,
                         damping_beta, element_force, element_stress, element_strain_energy,
                         element_damping_power):
-    """Serial loop of :func:`_quad_force` over all elements."""
-    for e in range(element_nodes.shape[0]):
-        _quad_force(e, position, velocity, element_nodes, shape_gradient, element_area,
-                    hourglass_vector, lame_lambda, shear_modulus, hourglass_coefficient,
-                    damping_beta, element_force, element_stress, element_strain_energy,
-                    element_damping_power)
+    """:func:`_quad_forces` over all elements, with one material (scalar Lamé constants)."""
+    n_elements = element_nodes.shape[0]
+    _quad_forces(0, n_elements, position, velocity, element_nodes, shape_gradient, element_area,
+                 hourglass_vector, np.full(n_elements, lame_lambda),
+                 np.full(n_elements, shear_modulus), hourglass_coefficient, damping_beta,
+                 element_force, element_stress, element_strain_energy, element_damping_power)
 
 
 @njit(cache=True)

@@ -19,9 +19,9 @@ The law at an integration point (tension positive) is
   ``mu (-tn)`` as the damage ``D`` goes from 0 to 1.
 
 Layout follows the project conventions: the arithmetic lives in private ``@njit(cache=True)``
-kernels (``_traction_separation`` for one point, ``_cie_force`` for one CIE, the latter meant to be
-called inside the time-step driver's ``prange`` loop and writing only to slot ``c`` of its output
-arrays); the public wrappers check their arguments and pack results.
+kernels (``_traction_separation`` for one point, ``_cie_forces`` for a block of CIEs, the latter
+called on blocks inside the time-step driver's ``prange`` loop and writing only to the slots of
+its block); the public wrappers check their arguments and pack results.
 
 Units are SI; forces are per metre of thickness (N/m), energies J/m (per CIE) or J/m^2 (per unit
 interface length at one point). Internal forces follow the project convention
@@ -321,24 +321,29 @@ def _traction_separation(delta_n, delta_s, delta_n_old, delta_s_old, traction_n_
 
 
 @njit(cache=True)
-def _cie_force(c, step, position, velocity, cie_nodes, cie_weight, kn0, ks0,
-               tensile_strength, cohesion, tan_friction_angle, fracture_energy_1,
-               fracture_energy_2, mixed_law, mixed_exponent, friction, damping_beta,
-               release_fraction,
-               point_initiated, point_damage, point_dm0, point_teff0, point_dmf, point_dm_max,
-               point_slip, point_traction, point_separation, point_released,
-               cie_failure_step, cie_failure_mode, cie_released,
-               cie_fracture_energy, cie_friction_energy, cie_elastic_energy, cie_damping_power,
-               cie_force):
-    """Internal nodal forces and state update of CIE ``c`` for one step.
+def _cie_forces(first, last, step, position, velocity, cie_nodes, cie_weight, kn0, ks0,
+                tensile_strength, cohesion, tan_friction_angle, fracture_energy_1,
+                fracture_energy_2, mixed_law, mixed_exponent, friction, damping_beta,
+                release_fraction,
+                point_initiated, point_damage, point_dm0, point_teff0, point_dmf, point_dm_max,
+                point_slip, point_traction, point_separation, point_released,
+                cie_failure_step, cie_failure_mode, cie_released,
+                cie_fracture_energy, cie_friction_energy, cie_elastic_energy, cie_damping_power,
+                cie_force):
+    """Internal nodal forces and state update of CIEs ``first`` to ``last - 1`` for one step.
 
-    Writes only slot ``c`` of every state/output array, so it can run inside a ``prange`` loop
-    over ``c`` with bit-identical results whatever the thread count.
+    Writes only slots ``first:last`` of every state/output array, so the driver can run blocks
+    of CIEs in a ``prange`` loop with bit-identical results whatever the thread count. The loop
+    over the CIEs lives inside the kernel because a call with this many array arguments costs
+    more than the CIE itself (each call copies the array structures and adjusts their reference
+    counts).
 
     Parameters
     ----------
-    c, step : int
-        CIE index and time-step index (stored as the failure step).
+    first, last : int
+        The CIEs ``first <= c < last`` are updated.
+    step : int
+        Time-step index (stored as the failure step).
     position, velocity : (n_node, 2) float64
         Current nodal positions (m) and velocities (m/s).
     cie_nodes : (n_cie, 4) int64
@@ -359,199 +364,200 @@ def _cie_force(c, step, position, velocity, cie_nodes, cie_weight, kn0, ks0,
     cie_force : (n_cie, 4, 2) float64
         Output: internal force (N/m) on each corner, in the order of ``cie_nodes``.
     """
-    for corner in range(4):
-        cie_force[c, corner, 0] = 0.0
-        cie_force[c, corner, 1] = 0.0
-    if cie_released[c] != 0:
-        # the faces now interact by contact only
-        cie_elastic_energy[c] = 0.0
-        cie_damping_power[c] = 0.0
-        return
+    for c in range(first, last):
+        for corner in range(4):
+            cie_force[c, corner, 0] = 0.0
+            cie_force[c, corner, 1] = 0.0
+        if cie_released[c] != 0:
+            # the faces now interact by contact only
+            cie_elastic_energy[c] = 0.0
+            cie_damping_power[c] = 0.0
+            continue
 
-    weight = cie_weight[c]
-    reference_length = 2.0 * weight
-    k_n = kn0[c]
-    k_s = ks0[c]
-    a0 = cie_nodes[c, 0]
-    a1 = cie_nodes[c, 1]
-    b1 = cie_nodes[c, 2]
-    b0 = cie_nodes[c, 3]
+        weight = cie_weight[c]
+        reference_length = 2.0 * weight
+        k_n = kn0[c]
+        k_s = ks0[c]
+        a0 = cie_nodes[c, 0]
+        a1 = cie_nodes[c, 1]
+        b1 = cie_nodes[c, 2]
+        b0 = cie_nodes[c, 3]
 
-    # local frame from the current mid-line
-    mx = 0.5 * (position[a1, 0] + position[b1, 0]) - 0.5 * (position[a0, 0] + position[b0, 0])
-    my = 0.5 * (position[a1, 1] + position[b1, 1]) - 0.5 * (position[a0, 1] + position[b0, 1])
-    length = math.sqrt(mx * mx + my * my)
-    if length == 0.0:
-        # a collapsed mid-line has no direction; face A is the next best guess
-        mx = position[a1, 0] - position[a0, 0]
-        my = position[a1, 1] - position[a0, 1]
+        # local frame from the current mid-line
+        mx = 0.5 * (position[a1, 0] + position[b1, 0]) - 0.5 * (position[a0, 0] + position[b0, 0])
+        my = 0.5 * (position[a1, 1] + position[b1, 1]) - 0.5 * (position[a0, 1] + position[b0, 1])
         length = math.sqrt(mx * mx + my * my)
         if length == 0.0:
-            mx = 1.0
-            my = 0.0
-            length = 1.0
-    tx = mx / length
-    ty = my / length
-    nx = ty
-    ny = -tx
+            # a collapsed mid-line has no direction; face A is the next best guess
+            mx = position[a1, 0] - position[a0, 0]
+            my = position[a1, 1] - position[a0, 1]
+            length = math.sqrt(mx * mx + my * my)
+            if length == 0.0:
+                mx = 1.0
+                my = 0.0
+                length = 1.0
+        tx = mx / length
+        ty = my / length
+        nx = ty
+        ny = -tx
 
-    # Per point k (two scalars each, no allocation in the driver's parallel loop): stored energy
-    # before and after the step, work at the old traction, fracture and friction increments,
-    # whether it is far (beyond the release distance), and its nodal force.
-    psi_old_0 = 0.0
-    psi_old_1 = 0.0
-    psi_0 = 0.0
-    psi_1 = 0.0
-    work_old_0 = 0.0
-    work_old_1 = 0.0
-    fracture_0 = 0.0
-    fracture_1 = 0.0
-    friction_0 = 0.0
-    friction_1 = 0.0
-    far_0 = False
-    far_1 = False
-    damping_power = 0.0
-    force_x0 = 0.0
-    force_y0 = 0.0
-    force_x1 = 0.0
-    force_y1 = 0.0
-    any_point_released = point_released[c, 0] != 0 or point_released[c, 1] != 0
-    for k in range(2):
-        if k == 0:
-            node_a = a0
-            node_b = b0
-        else:
-            node_a = a1
-            node_b = b1
-        dx = position[node_b, 0] - position[node_a, 0]
-        dy = position[node_b, 1] - position[node_a, 1]
-        delta_n = dx * nx + dy * ny
-        delta_s = dx * tx + dy * ty
-        if point_released[c, k] != 0:
-            # a released point gives no force: its faces interact by contact only
-            point_separation[c, k, 0] = delta_n
-            point_separation[c, k, 1] = delta_s
-            continue
-        vx = velocity[node_b, 0] - velocity[node_a, 0]
-        vy = velocity[node_b, 1] - velocity[node_a, 1]
-        rate_n = vx * nx + vy * ny
-        rate_s = vx * tx + vy * ty
-
-        delta_n_old = point_separation[c, k, 0]
-        delta_s_old = point_separation[c, k, 1]
-        traction_n_old = point_traction[c, k, 0]
-        traction_s_old = point_traction[c, k, 1]
-        psi_old = _stored_energy(delta_n_old, delta_s_old, point_damage[c, k],
-                                 point_slip[c, k], k_n, k_s)
-
-        (tn, ts, initiated, new_mode, damage, dm0, teff0, dmf, dm_max, slip, psi,
-         fracture_increment, friction_increment) = _traction_separation(
-            delta_n, delta_s, delta_n_old, delta_s_old, traction_n_old, traction_s_old,
-            k_n, k_s, tensile_strength, cohesion, tan_friction_angle, fracture_energy_1,
-            fracture_energy_2, mixed_law, mixed_exponent, friction,
-            point_initiated[c, k], point_damage[c, k], point_dm0[c, k], point_teff0[c, k],
-            point_dmf[c, k], point_dm_max[c, k], point_slip[c, k])
-
-        point_initiated[c, k] = initiated
-        point_damage[c, k] = damage
-        point_dm0[c, k] = dm0
-        point_teff0[c, k] = teff0
-        point_dmf[c, k] = dmf
-        point_dm_max[c, k] = dm_max
-        point_slip[c, k] = slip
-        point_traction[c, k, 0] = tn
-        point_traction[c, k, 1] = ts
-        point_separation[c, k, 0] = delta_n
-        point_separation[c, k, 1] = delta_s
-        if new_mode != 0 and cie_failure_mode[c] == 0:
-            cie_failure_mode[c] = new_mode
-
-        # stiffness-proportional damping on the separation rates only
-        if delta_n > 0.0:
-            damping_n = damping_beta * (1.0 - damage) * k_n * rate_n
-        else:
-            damping_n = damping_beta * k_n * rate_n
-        damping_s = damping_beta * (1.0 - damage) * k_s * rate_s
-        damping_power += weight * (damping_n * rate_n + damping_s * rate_s)
-
-        work_old = 0.5 * (traction_n_old * (delta_n - delta_n_old)
-                          + traction_s_old * (delta_s - delta_s_old))
-        far = (abs(delta_s) > release_fraction * reference_length
-               or delta_n > release_fraction * reference_length)
-        fx = weight * ((tn + damping_n) * nx + (ts + damping_s) * tx)
-        fy = weight * ((tn + damping_n) * ny + (ts + damping_s) * ty)
-        if k == 0:
-            psi_old_0 = psi_old
-            psi_0 = psi
-            work_old_0 = work_old
-            fracture_0 = fracture_increment
-            friction_0 = friction_increment
-            far_0 = far
-            force_x0 = fx
-            force_y0 = fy
-        else:
-            psi_old_1 = psi_old
-            psi_1 = psi
-            work_old_1 = work_old
-            fracture_1 = fracture_increment
-            friction_1 = friction_increment
-            far_1 = far
-            force_x1 = fx
-            force_y1 = fy
-
-    if cie_failure_step[c] < 0 and point_damage[c, 0] >= 1.0 and point_damage[c, 1] >= 1.0:
-        cie_failure_step[c] = step
-    cie_fracture_energy[c] += weight * (fracture_0 + fracture_1)
-
-    if cie_failure_step[c] >= 0 and (far_0 or far_1 or any_point_released):
-        # Released in this step: it applies no force, so the work done on it in this step is the
-        # trapezoid with a zero end traction, and everything it held (the stored energy of the
-        # previous step plus that work, less this step's fracture increment) is dissipated.
-        # A failed CIE with a point released earlier no longer has matching faces.
-        cie_released[c] = 1
-        cie_friction_energy[c] += weight * ((work_old_0 + work_old_1) + (psi_old_0 + psi_old_1)
-                                            - (fracture_0 + fracture_1))
-        cie_elastic_energy[c] = 0.0
-        cie_damping_power[c] = 0.0
-        for k in range(2):
-            point_traction[c, k, 0] = 0.0
-            point_traction[c, k, 1] = 0.0
-        return
-
-    # A fully damaged point whose faces have moved apart by the release distance while the other
-    # point still holds (a hinge) is released on its own, with the same bookkeeping as a whole
-    # CIE: far from its partner the mid-line frame no longer says which side is which (a hinge
-    # swung open by half a turn reads as mm of compression), so from now on its faces meet by
-    # contact, which measures penetration on the faces themselves.
-    if far_0 and point_damage[c, 0] >= 1.0 and point_released[c, 0] == 0:
-        point_released[c, 0] = 1
-        friction_0 = work_old_0 + psi_old_0 - fracture_0
+        # Per point k (two scalars each, no allocation in the driver's parallel loop): stored energy
+        # before and after the step, work at the old traction, fracture and friction increments,
+        # whether it is far (beyond the release distance), and its nodal force.
+        psi_old_0 = 0.0
+        psi_old_1 = 0.0
         psi_0 = 0.0
+        psi_1 = 0.0
+        work_old_0 = 0.0
+        work_old_1 = 0.0
+        fracture_0 = 0.0
+        fracture_1 = 0.0
+        friction_0 = 0.0
+        friction_1 = 0.0
+        far_0 = False
+        far_1 = False
+        damping_power = 0.0
         force_x0 = 0.0
         force_y0 = 0.0
-        point_traction[c, 0, 0] = 0.0
-        point_traction[c, 0, 1] = 0.0
-    if far_1 and point_damage[c, 1] >= 1.0 and point_released[c, 1] == 0:
-        point_released[c, 1] = 1
-        friction_1 = work_old_1 + psi_old_1 - fracture_1
-        psi_1 = 0.0
         force_x1 = 0.0
         force_y1 = 0.0
-        point_traction[c, 1, 0] = 0.0
-        point_traction[c, 1, 1] = 0.0
+        any_point_released = point_released[c, 0] != 0 or point_released[c, 1] != 0
+        for k in range(2):
+            if k == 0:
+                node_a = a0
+                node_b = b0
+            else:
+                node_a = a1
+                node_b = b1
+            dx = position[node_b, 0] - position[node_a, 0]
+            dy = position[node_b, 1] - position[node_a, 1]
+            delta_n = dx * nx + dy * ny
+            delta_s = dx * tx + dy * ty
+            if point_released[c, k] != 0:
+                # a released point gives no force: its faces interact by contact only
+                point_separation[c, k, 0] = delta_n
+                point_separation[c, k, 1] = delta_s
+                continue
+            vx = velocity[node_b, 0] - velocity[node_a, 0]
+            vy = velocity[node_b, 1] - velocity[node_a, 1]
+            rate_n = vx * nx + vy * ny
+            rate_s = vx * tx + vy * ty
 
-    cie_friction_energy[c] += weight * (friction_0 + friction_1)
-    cie_elastic_energy[c] = weight * (psi_0 + psi_1)
-    cie_damping_power[c] = damping_power
-    # f_int = dpsi/dx: +F on face B, -F on face A; corners (a0, a1, b1, b0)
-    cie_force[c, 0, 0] = -force_x0
-    cie_force[c, 0, 1] = -force_y0
-    cie_force[c, 3, 0] = force_x0
-    cie_force[c, 3, 1] = force_y0
-    cie_force[c, 1, 0] = -force_x1
-    cie_force[c, 1, 1] = -force_y1
-    cie_force[c, 2, 0] = force_x1
-    cie_force[c, 2, 1] = force_y1
+            delta_n_old = point_separation[c, k, 0]
+            delta_s_old = point_separation[c, k, 1]
+            traction_n_old = point_traction[c, k, 0]
+            traction_s_old = point_traction[c, k, 1]
+            psi_old = _stored_energy(delta_n_old, delta_s_old, point_damage[c, k],
+                                     point_slip[c, k], k_n, k_s)
+
+            (tn, ts, initiated, new_mode, damage, dm0, teff0, dmf, dm_max, slip, psi,
+             fracture_increment, friction_increment) = _traction_separation(
+                delta_n, delta_s, delta_n_old, delta_s_old, traction_n_old, traction_s_old,
+                k_n, k_s, tensile_strength, cohesion, tan_friction_angle, fracture_energy_1,
+                fracture_energy_2, mixed_law, mixed_exponent, friction,
+                point_initiated[c, k], point_damage[c, k], point_dm0[c, k], point_teff0[c, k],
+                point_dmf[c, k], point_dm_max[c, k], point_slip[c, k])
+
+            point_initiated[c, k] = initiated
+            point_damage[c, k] = damage
+            point_dm0[c, k] = dm0
+            point_teff0[c, k] = teff0
+            point_dmf[c, k] = dmf
+            point_dm_max[c, k] = dm_max
+            point_slip[c, k] = slip
+            point_traction[c, k, 0] = tn
+            point_traction[c, k, 1] = ts
+            point_separation[c, k, 0] = delta_n
+            point_separation[c, k, 1] = delta_s
+            if new_mode != 0 and cie_failure_mode[c] == 0:
+                cie_failure_mode[c] = new_mode
+
+            # stiffness-proportional damping on the separation rates only
+            if delta_n > 0.0:
+                damping_n = damping_beta * (1.0 - damage) * k_n * rate_n
+            else:
+                damping_n = damping_beta * k_n * rate_n
+            damping_s = damping_beta * (1.0 - damage) * k_s * rate_s
+            damping_power += weight * (damping_n * rate_n + damping_s * rate_s)
+
+            work_old = 0.5 * (traction_n_old * (delta_n - delta_n_old)
+                              + traction_s_old * (delta_s - delta_s_old))
+            far = (abs(delta_s) > release_fraction * reference_length
+                   or delta_n > release_fraction * reference_length)
+            fx = weight * ((tn + damping_n) * nx + (ts + damping_s) * tx)
+            fy = weight * ((tn + damping_n) * ny + (ts + damping_s) * ty)
+            if k == 0:
+                psi_old_0 = psi_old
+                psi_0 = psi
+                work_old_0 = work_old
+                fracture_0 = fracture_increment
+                friction_0 = friction_increment
+                far_0 = far
+                force_x0 = fx
+                force_y0 = fy
+            else:
+                psi_old_1 = psi_old
+                psi_1 = psi
+                work_old_1 = work_old
+                fracture_1 = fracture_increment
+                friction_1 = friction_increment
+                far_1 = far
+                force_x1 = fx
+                force_y1 = fy
+
+        if cie_failure_step[c] < 0 and point_damage[c, 0] >= 1.0 and point_damage[c, 1] >= 1.0:
+            cie_failure_step[c] = step
+        cie_fracture_energy[c] += weight * (fracture_0 + fracture_1)
+
+        if cie_failure_step[c] >= 0 and (far_0 or far_1 or any_point_released):
+            # Released in this step: it applies no force, so the work done on it in this step is the
+            # trapezoid with a zero end traction, and everything it held (the stored energy of the
+            # previous step plus that work, less this step's fracture increment) is dissipated.
+            # A failed CIE with a point released earlier no longer has matching faces.
+            cie_released[c] = 1
+            cie_friction_energy[c] += weight * ((work_old_0 + work_old_1) + (psi_old_0 + psi_old_1)
+                                                - (fracture_0 + fracture_1))
+            cie_elastic_energy[c] = 0.0
+            cie_damping_power[c] = 0.0
+            for k in range(2):
+                point_traction[c, k, 0] = 0.0
+                point_traction[c, k, 1] = 0.0
+            continue
+
+        # A fully damaged point whose faces have moved apart by the release distance while the other
+        # point still holds (a hinge) is released on its own, with the same bookkeeping as a whole
+        # CIE: far from its partner the mid-line frame no longer says which side is which (a hinge
+        # swung open by half a turn reads as mm of compression), so from now on its faces meet by
+        # contact, which measures penetration on the faces themselves.
+        if far_0 and point_damage[c, 0] >= 1.0 and point_released[c, 0] == 0:
+            point_released[c, 0] = 1
+            friction_0 = work_old_0 + psi_old_0 - fracture_0
+            psi_0 = 0.0
+            force_x0 = 0.0
+            force_y0 = 0.0
+            point_traction[c, 0, 0] = 0.0
+            point_traction[c, 0, 1] = 0.0
+        if far_1 and point_damage[c, 1] >= 1.0 and point_released[c, 1] == 0:
+            point_released[c, 1] = 1
+            friction_1 = work_old_1 + psi_old_1 - fracture_1
+            psi_1 = 0.0
+            force_x1 = 0.0
+            force_y1 = 0.0
+            point_traction[c, 1, 0] = 0.0
+            point_traction[c, 1, 1] = 0.0
+
+        cie_friction_energy[c] += weight * (friction_0 + friction_1)
+        cie_elastic_energy[c] = weight * (psi_0 + psi_1)
+        cie_damping_power[c] = damping_power
+        # f_int = dpsi/dx: +F on face B, -F on face A; corners (a0, a1, b1, b0)
+        cie_force[c, 0, 0] = -force_x0
+        cie_force[c, 0, 1] = -force_y0
+        cie_force[c, 3, 0] = force_x0
+        cie_force[c, 3, 1] = force_y0
+        cie_force[c, 1, 0] = -force_x1
+        cie_force[c, 1, 1] = -force_y1
+        cie_force[c, 2, 0] = force_x1
+        cie_force[c, 2, 1] = force_y1
 
 
 @njit(cache=True)
@@ -564,17 +570,16 @@ def _cohesive_forces_serial(step, position, velocity, cie_nodes, cie_weight, kn0
                             point_released, cie_failure_step, cie_failure_mode, cie_released,
                             cie_fracture_energy, cie_friction_energy, cie_elastic_energy,
                             cie_damping_power, cie_force):
-    """Serial loop of :func:`_cie_force` over all CIEs (for tests and small runs)."""
-    for c in range(cie_nodes.shape[0]):
-        _cie_force(c, step, position, velocity, cie_nodes, cie_weight, kn0, ks0,
-                   tensile_strength, cohesion, tan_friction_angle, fracture_energy_1,
-                   fracture_energy_2, mixed_law, mixed_exponent, friction, damping_beta,
-                   release_fraction,
-                   point_initiated, point_damage, point_dm0, point_teff0, point_dmf,
-                   point_dm_max, point_slip, point_traction, point_separation,
-                   point_released, cie_failure_step, cie_failure_mode, cie_released,
-                   cie_fracture_energy, cie_friction_energy, cie_elastic_energy,
-                   cie_damping_power, cie_force)
+    """All CIEs in one call of :func:`_cie_forces` (for tests and small runs)."""
+    _cie_forces(0, cie_nodes.shape[0], step, position, velocity, cie_nodes, cie_weight, kn0,
+                ks0, tensile_strength, cohesion, tan_friction_angle, fracture_energy_1,
+                fracture_energy_2, mixed_law, mixed_exponent, friction, damping_beta,
+                release_fraction,
+                point_initiated, point_damage, point_dm0, point_teff0, point_dmf,
+                point_dm_max, point_slip, point_traction, point_separation,
+                point_released, cie_failure_step, cie_failure_mode, cie_released,
+                cie_fracture_energy, cie_friction_energy, cie_elastic_energy,
+                cie_damping_power, cie_force)
 
 
 @njit(cache=True)
@@ -745,7 +750,7 @@ class CohesiveLaw:
                                            self.mixed_exponent))
 
     def kernel_arguments(self):
-        """Scalars in the order ``_cie_force`` takes them after ``ks0``."""
+        """Scalars in the order ``_cie_forces`` takes them after ``ks0``."""
         return (self.tensile_strength, self.cohesion, self.tan_friction_angle,
                 self.fracture_energy_1, self.fracture_energy_2, self.mixed_law_code,
                 self.mixed_exponent, self.friction, self.damping_beta, self.release_fraction)

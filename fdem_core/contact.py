@@ -356,14 +356,18 @@ def _node_normal(i, position, node_seg_ptr, node_seg, seg_nodes):
 
 
 @njit(cache=True)
-def _segment_contact(i, dt, position, velocity, mass, contact_nodes, node_tributary, node_size,
-                     node_body, node_seg_ptr, node_seg, pair_start, pair_seg, seg_nodes,
-                     seg_element, element_nodes, seg_body,
-                     seg_size, seg_fan_ptr, seg_fan, normal_penalty, tangential_penalty,
-                     friction, damping_ratio,
-                     pair_ft_old, pair_ft_new, pair_force, pair_xi, pair_gap, pair_state,
-                     pair_energy, pair_dissipation, pair_dashpot_force):
-    """Node-to-segment contact forces of contact node ``i`` against its candidate segments.
+def _segment_contacts(first, last, dt, position, velocity, mass, contact_nodes, node_tributary,
+                      node_size, node_body, node_seg_ptr, node_seg, pair_start, pair_seg, seg_nodes,
+                      seg_element, element_nodes, seg_body,
+                      seg_size, seg_fan_ptr, seg_fan, normal_penalty, tangential_penalty,
+                      friction, damping_ratio,
+                      pair_ft_old, pair_ft_new, pair_force, pair_xi, pair_gap, pair_state,
+                      pair_energy, pair_dissipation, pair_dashpot_force):
+    """Node-to-segment contact forces of contact nodes ``first <= i < last`` against their
+    candidate segments.
+
+    One call per block of contact nodes: a call per node, with this many array arguments, costs
+    more than a node without candidates (most of them, most steps).
 
     Per candidate pair ``p`` writes: ``pair_state[p]`` (1 active, 0 not), ``pair_force[p]``
     (force on the slave node, N/m; the master nodes get ``-(1-xi)`` and ``-xi`` of it),
@@ -386,164 +390,166 @@ def _segment_contact(i, dt, position, velocity, mass, contact_nodes, node_tribut
     ``kn g^2 / 2`` it never stored, nor lets it in further. The offset only shrinks afterwards,
     with the depth, so the contact is an ordinary one once the node has backed out.
     """
-    start = pair_start[i]
-    stop = pair_start[i + 1]
-    if start == stop:
-        return  # no candidate segment: nothing to write (most contact nodes, most steps)
-    normal_x, normal_y = _node_normal(i, position, node_seg_ptr, node_seg, seg_nodes)
-    node = contact_nodes[i]
-    xs = position[node, 0]
-    ys = position[node, 1]
-    # Pass 1: geometry of every candidate.
-    for p in range(start, stop):
-        s = pair_seg[p]
-        a = seg_nodes[s, 0]
-        b = seg_nodes[s, 1]
-        ex = position[b, 0] - position[a, 0]
-        ey = position[b, 1] - position[a, 1]
-        length = np.sqrt(ex * ex + ey * ey)
-        tx = ex / length
-        ty = ey / length
-        rx = xs - position[a, 0]
-        ry = ys - position[a, 1]
-        pair_xi[p] = (rx * tx + ry * ty) / length
-        pair_gap[p] = rx * ty - ry * tx  # normal (ty, -tx): outward of the master element
-        # In contact with the face when inside the master body there (and not deeper than
-        # half the element's size): behind the face's line is not enough, since near a corner a
-        # node outside the master element can lie behind the extension of an edge. Inside the
-        # face's own element, whatever the projection xi: where an interior edge meets the
-        # surface at a slant, a wedge of the element lies beyond the end of its face. Or, with
-        # xi on the face, inside another element of the master body at the face's end nodes:
-        # where three elements share a surface vertex, the middle one has no face. In either
-        # place a node went in unresisted (7.5e-5 m and 1.7e-4 m at sigma_3 = 2 MPa) and met
-        # the full force when it came under a face, creating kn g^2 / 2 = 31 J/m and 190 J/m
-        # from nothing. (Not inside one body: fragments have their faces in every element.)
-        penetrating = pair_gap[p] < 0.0 and pair_gap[p] > -0.5 * seg_size[s]
-        if penetrating:
-            penetrating = _inside_element(xs, ys, seg_element[s], element_nodes, position)
-            if (not penetrating and seg_body[s] != node_body[node] and pair_xi[p] >= 0.0
-                    and pair_xi[p] <= 1.0):
-                for q in range(seg_fan_ptr[s], seg_fan_ptr[s + 1]):
-                    if _inside_element(xs, ys, seg_fan[q], element_nodes, position):
-                        penetrating = True
-                        break
-        pair_state[p] = 1 if penetrating else 0
-    # Pass 2: one active pair per group; tangential history moves with the group.
-    for p in range(start, stop):
-        pair_ft_new[p, 0] = 0.0
-        pair_ft_new[p, 1] = 0.0
-        pair_ft_new[p, 2] = 0.0
-        pair_force[p, 0] = 0.0
-        pair_force[p, 1] = 0.0
-        pair_energy[p] = 0.0
-        pair_dissipation[p, 0] = 0.0
-        pair_dissipation[p, 1] = 0.0
-        pair_dashpot_force[p] = 0.0
-    for p in range(start, stop):
-        s = pair_seg[p]
-        group = _master_group(s, node_body[node], seg_body, seg_element)
-        # Is p the representative of its group (first in order)?
-        first = True
-        for q in range(start, p):
-            sq = pair_seg[q]
-            gq = _master_group(sq, node_body[node], seg_body, seg_element)
-            if gq == group:
-                first = False
-                break
-        if not first:
-            continue
-        ft_history = 0.0
-        length_history = 0.0
-        held_depth = 0.0
-        held_offset = 0.0
-        for q in range(p, stop):
-            sq = pair_seg[q]
-            gq = _master_group(sq, node_body[node], seg_body, seg_element)
-            if gq != group:
+    for i in range(first, last):
+        start = pair_start[i]
+        stop = pair_start[i + 1]
+        if start == stop:
+            continue  # no candidate segment: nothing to write (most contact nodes, most steps)
+        normal_x, normal_y = _node_normal(i, position, node_seg_ptr, node_seg, seg_nodes)
+        node = contact_nodes[i]
+        xs = position[node, 0]
+        ys = position[node, 1]
+        # Pass 1: geometry of every candidate.
+        for p in range(start, stop):
+            s = pair_seg[p]
+            a = seg_nodes[s, 0]
+            b = seg_nodes[s, 1]
+            ex = position[b, 0] - position[a, 0]
+            ey = position[b, 1] - position[a, 1]
+            length = np.sqrt(ex * ex + ey * ey)
+            tx = ex / length
+            ty = ey / length
+            rx = xs - position[a, 0]
+            ry = ys - position[a, 1]
+            pair_xi[p] = (rx * tx + ry * ty) / length
+            pair_gap[p] = rx * ty - ry * tx  # normal (ty, -tx): outward of the master element
+            # In contact with the face when inside the master body there (and not deeper than
+            # half the element's size): behind the face's line is not enough, since near a corner a
+            # node outside the master element can lie behind the extension of an edge. Inside the
+            # face's own element, whatever the projection xi: where an interior edge meets the
+            # surface at a slant, a wedge of the element lies beyond the end of its face. Or, with
+            # xi on the face, inside another element of the master body at the face's end nodes:
+            # where three elements share a surface vertex, the middle one has no face. In either
+            # place a node went in unresisted (7.5e-5 m and 1.7e-4 m at sigma_3 = 2 MPa) and met
+            # the full force when it came under a face, creating kn g^2 / 2 = 31 J/m and 190 J/m
+            # from nothing. (Not inside one body: fragments have their faces in every element.)
+            penetrating = pair_gap[p] < 0.0 and pair_gap[p] > -0.5 * seg_size[s]
+            if penetrating:
+                penetrating = _inside_element(xs, ys, seg_element[s], element_nodes, position)
+                if (not penetrating and seg_body[s] != node_body[node] and pair_xi[p] >= 0.0
+                        and pair_xi[p] <= 1.0):
+                    for q in range(seg_fan_ptr[s], seg_fan_ptr[s + 1]):
+                        if _inside_element(xs, ys, seg_fan[q], element_nodes, position):
+                            penetrating = True
+                            break
+            pair_state[p] = 1 if penetrating else 0
+        # Pass 2: one active pair per group; tangential history moves with the group.
+        for p in range(start, stop):
+            pair_ft_new[p, 0] = 0.0
+            pair_ft_new[p, 1] = 0.0
+            pair_ft_new[p, 2] = 0.0
+            pair_force[p, 0] = 0.0
+            pair_force[p, 1] = 0.0
+            pair_energy[p] = 0.0
+            pair_dissipation[p, 0] = 0.0
+            pair_dissipation[p, 1] = 0.0
+            pair_dashpot_force[p] = 0.0
+        for p in range(start, stop):
+            s = pair_seg[p]
+            group = _master_group(s, node_body[node], seg_body, seg_element)
+            # Is p the representative of its group (first in order)?
+            first = True
+            for q in range(start, p):
+                sq = pair_seg[q]
+                gq = _master_group(sq, node_body[node], seg_body, seg_element)
+                if gq == group:
+                    first = False
+                    break
+            if not first:
                 continue
-            ft_history += pair_ft_old[q, 0]
-            length_history += pair_ft_old[q, 1]
-            # the pair that carried the contact last step holds the contact length
-            if pair_ft_old[q, 1] > 0.0:
-                held_depth = max(0.0, -pair_gap[q])
-                held_offset = pair_ft_old[q, 2]
-        chosen = _contact_face(p, stop, group, held_depth, dt, position, velocity, node,
-                               normal_x, normal_y, pair_seg, pair_gap, pair_xi, pair_state,
-                               seg_nodes, seg_size, node_body, seg_body, seg_element)
-        for q in range(p, stop):
-            sq = pair_seg[q]
-            gq = _master_group(sq, node_body[node], seg_body, seg_element)
-            if gq == group and q != chosen:
-                pair_state[q] = 0
-        # The slave's element size sets the penalty, so a pair keeps its stiffness when the
-        # active segment changes. Two-pass: each pass carries half the penalty per unit length.
-        length = _contact_length(length_history, node_tributary[node])
-        kn = 0.5 * normal_penalty / node_size[node] * length
-        kt = 0.5 * tangential_penalty / node_size[node] * length
-        if chosen < 0:
-            # Contact lost: the stored tangential energy is gone with it.
-            if ft_history != 0.0:
-                pair_dissipation[p, 0] += 0.5 * ft_history * ft_history / kt
-            continue
-        s = pair_seg[chosen]
-        a = seg_nodes[s, 0]
-        b = seg_nodes[s, 1]
-        xi = pair_xi[chosen]
-        ex = position[b, 0] - position[a, 0]
-        ey = position[b, 1] - position[a, 1]
-        seg_len = np.sqrt(ex * ex + ey * ey)
-        tx = ex / seg_len
-        ty = ey / seg_len
-        nx = ty
-        ny = -tx
-        vrx = velocity[node, 0] - ((1.0 - xi) * velocity[a, 0] + xi * velocity[b, 0])
-        vry = velocity[node, 1] - ((1.0 - xi) * velocity[a, 1] + xi * velocity[b, 1])
-        gap_rate = vrx * nx + vry * ny
-        slide_rate = vrx * tx + vry * ty
-        # (xi may lie a little outside [0, 1], see pass 1: the forces use it as it is, the
-        # exact derivative of the gap; the dashpot's mass the share of the nearer end)
-        xi_mass = min(1.0, max(0.0, xi))
-        master_mass = (1.0 - xi_mass) * mass[a] + xi_mass * mass[b]
-        effective_mass = mass[node] * master_mass / (mass[node] + master_mass)
-        # Penetration the penalty acts on: the depth beyond the offset (see the docstring). It
-        # may grow by what one step's motion covers (+ the face-switch slack); a deeper start
-        # moves the offset so that the contact goes on from the depth it had.
-        depth = -pair_gap[chosen]
-        offset = min(held_offset, depth)
-        held_effective = max(0.0, held_depth - held_offset)
-        slack = dt * abs(gap_rate) + _DEPTH_SLACK * seg_size[s]
-        if depth - offset > held_effective + slack:
-            offset = depth - held_effective
-        gap = offset - depth  # <= 0
-        fn_elastic = -kn * gap
-        fn_damping = 0.0
-        if gap < 0.0:
-            fn_damping = -2.0 * damping_ratio * np.sqrt(kn * effective_mass) * gap_rate
-            if fn_elastic + fn_damping < 0.0:
-                fn_damping = -fn_elastic  # no tension
-        fn = fn_elastic + fn_damping
-        ft_trial = ft_history - kt * slide_rate * dt
-        limit = friction * fn
-        ft = ft_trial
-        if abs(ft_trial) > limit:
-            ft = limit if ft_trial > 0.0 else -limit
-        pair_dissipation[chosen, 0] += _friction_dissipation(ft_history, ft, slide_rate * dt, kt)
-        pair_dissipation[chosen, 1] += -fn_damping * gap_rate * dt
-        pair_dashpot_force[chosen] = fn_damping
-        pair_ft_new[chosen, 0] = ft
-        pair_ft_new[chosen, 1] = length
-        pair_ft_new[chosen, 2] = offset
-        pair_force[chosen, 0] = fn * nx + ft * tx
-        pair_force[chosen, 1] = fn * ny + ft * ty
-        pair_energy[chosen] = 0.5 * kn * gap * gap + 0.5 * ft * ft / kt
+            ft_history = 0.0
+            length_history = 0.0
+            held_depth = 0.0
+            held_offset = 0.0
+            for q in range(p, stop):
+                sq = pair_seg[q]
+                gq = _master_group(sq, node_body[node], seg_body, seg_element)
+                if gq != group:
+                    continue
+                ft_history += pair_ft_old[q, 0]
+                length_history += pair_ft_old[q, 1]
+                # the pair that carried the contact last step holds the contact length
+                if pair_ft_old[q, 1] > 0.0:
+                    held_depth = max(0.0, -pair_gap[q])
+                    held_offset = pair_ft_old[q, 2]
+            chosen = _contact_face(p, stop, group, held_depth, dt, position, velocity, node,
+                                   normal_x, normal_y, pair_seg, pair_gap, pair_xi, pair_state,
+                                   seg_nodes, seg_size, node_body, seg_body, seg_element)
+            for q in range(p, stop):
+                sq = pair_seg[q]
+                gq = _master_group(sq, node_body[node], seg_body, seg_element)
+                if gq == group and q != chosen:
+                    pair_state[q] = 0
+            # The slave's element size sets the penalty, so a pair keeps its stiffness when the
+            # active segment changes. Two-pass: each pass carries half the penalty per unit length.
+            length = _contact_length(length_history, node_tributary[node])
+            kn = 0.5 * normal_penalty / node_size[node] * length
+            kt = 0.5 * tangential_penalty / node_size[node] * length
+            if chosen < 0:
+                # Contact lost: the stored tangential energy is gone with it.
+                if ft_history != 0.0:
+                    pair_dissipation[p, 0] += 0.5 * ft_history * ft_history / kt
+                continue
+            s = pair_seg[chosen]
+            a = seg_nodes[s, 0]
+            b = seg_nodes[s, 1]
+            xi = pair_xi[chosen]
+            ex = position[b, 0] - position[a, 0]
+            ey = position[b, 1] - position[a, 1]
+            seg_len = np.sqrt(ex * ex + ey * ey)
+            tx = ex / seg_len
+            ty = ey / seg_len
+            nx = ty
+            ny = -tx
+            vrx = velocity[node, 0] - ((1.0 - xi) * velocity[a, 0] + xi * velocity[b, 0])
+            vry = velocity[node, 1] - ((1.0 - xi) * velocity[a, 1] + xi * velocity[b, 1])
+            gap_rate = vrx * nx + vry * ny
+            slide_rate = vrx * tx + vry * ty
+            # (xi may lie a little outside [0, 1], see pass 1: the forces use it as it is, the
+            # exact derivative of the gap; the dashpot's mass the share of the nearer end)
+            xi_mass = min(1.0, max(0.0, xi))
+            master_mass = (1.0 - xi_mass) * mass[a] + xi_mass * mass[b]
+            effective_mass = mass[node] * master_mass / (mass[node] + master_mass)
+            # Penetration the penalty acts on: the depth beyond the offset (see the docstring). It
+            # may grow by what one step's motion covers (+ the face-switch slack); a deeper start
+            # moves the offset so that the contact goes on from the depth it had.
+            depth = -pair_gap[chosen]
+            offset = min(held_offset, depth)
+            held_effective = max(0.0, held_depth - held_offset)
+            slack = dt * abs(gap_rate) + _DEPTH_SLACK * seg_size[s]
+            if depth - offset > held_effective + slack:
+                offset = depth - held_effective
+            gap = offset - depth  # <= 0
+            fn_elastic = -kn * gap
+            fn_damping = 0.0
+            if gap < 0.0:
+                fn_damping = -2.0 * damping_ratio * np.sqrt(kn * effective_mass) * gap_rate
+                if fn_elastic + fn_damping < 0.0:
+                    fn_damping = -fn_elastic  # no tension
+            fn = fn_elastic + fn_damping
+            ft_trial = ft_history - kt * slide_rate * dt
+            limit = friction * fn
+            ft = ft_trial
+            if abs(ft_trial) > limit:
+                ft = limit if ft_trial > 0.0 else -limit
+            pair_dissipation[chosen, 0] += _friction_dissipation(ft_history, ft, slide_rate * dt,
+                                                                 kt)
+            pair_dissipation[chosen, 1] += -fn_damping * gap_rate * dt
+            pair_dashpot_force[chosen] = fn_damping
+            pair_ft_new[chosen, 0] = ft
+            pair_ft_new[chosen, 1] = length
+            pair_ft_new[chosen, 2] = offset
+            pair_force[chosen, 0] = fn * nx + ft * tx
+            pair_force[chosen, 1] = fn * ny + ft * ty
+            pair_energy[chosen] = 0.5 * kn * gap * gap + 0.5 * ft * ft / kt
 
 
 @njit(cache=True)
-def _wall_contact(i, dt, position, velocity, mass, contact_nodes, node_tributary, node_size,
-                  wall_point, wall_normal, wall_velocity, wall_friction, normal_penalty,
-                  tangential_penalty, damping_ratio, wall_ft_old, wall_ft_new, wall_node_force,
-                  wall_node_energy, wall_node_dissipation, wall_node_dashpot_force):
-    """Contact of contact node ``i`` with every rigid wall (a half-plane).
+def _wall_contacts(first, last, dt, position, velocity, mass, contact_nodes, node_tributary,
+                   node_size, wall_point, wall_normal, wall_velocity, wall_friction, normal_penalty,
+                   tangential_penalty, damping_ratio, wall_ft_old, wall_ft_new, wall_node_force,
+                   wall_node_energy, wall_node_dissipation, wall_node_dashpot_force):
+    """Contact of contact nodes ``first <= i < last`` with every rigid wall (a half-plane).
 
     A wall is the line through ``wall_point[w]`` with unit normal ``wall_normal[w]`` pointing
     into the sample; a node with negative gap ``(x - p) . n`` penetrates it. Writes, per wall,
@@ -552,65 +558,68 @@ def _wall_contact(i, dt, position, velocity, mass, contact_nodes, node_tributary
     ``t = (-n_y, n_x)`` (N/m) and the contact length of an ongoing contact (m, 0 when there is
     none, :func:`_contact_length`), read from ``wall_ft_old`` in the next step.
     """
-    node = contact_nodes[i]
-    h = node_size[node]
-    normal_per_length = normal_penalty / h
-    tangential_per_length = tangential_penalty / h
-    for w in range(wall_point.shape[0]):
-        nx = wall_normal[w, 0]
-        ny = wall_normal[w, 1]
-        tx = -ny
-        ty = nx
-        gap = ((position[node, 0] - wall_point[w, 0]) * nx
-               + (position[node, 1] - wall_point[w, 1]) * ny)
-        wall_node_force[i, w, 0] = 0.0
-        wall_node_force[i, w, 1] = 0.0
-        wall_node_energy[i, w] = 0.0
-        wall_node_dissipation[i, w, 0] = 0.0
-        wall_node_dissipation[i, w, 1] = 0.0
-        wall_node_dashpot_force[i, w] = 0.0
-        wall_ft_new[i, w, 0] = 0.0
-        wall_ft_new[i, w, 1] = 0.0
-        ft_history = wall_ft_old[i, w, 0]
-        length = _contact_length(wall_ft_old[i, w, 1], node_tributary[node])
-        if gap >= 0.0:
-            if ft_history != 0.0:
-                kt = tangential_per_length * length
-                wall_node_dissipation[i, w, 0] = 0.5 * ft_history * ft_history / kt
-            continue
-        wall_ft_new[i, w, 1] = length
-        kn = normal_per_length * length
-        kt = tangential_per_length * length
-        vrx = velocity[node, 0] - wall_velocity[w, 0]
-        vry = velocity[node, 1] - wall_velocity[w, 1]
-        gap_rate = vrx * nx + vry * ny
-        slide_rate = vrx * tx + vry * ty
-        fn_elastic = -kn * gap
-        fn_damping = -2.0 * damping_ratio * np.sqrt(kn * mass[node]) * gap_rate
-        if fn_elastic + fn_damping < 0.0:
-            fn_damping = -fn_elastic
-        fn = fn_elastic + fn_damping
-        ft_trial = ft_history - kt * slide_rate * dt
-        limit = wall_friction[w] * fn
-        ft = ft_trial
-        if abs(ft_trial) > limit:
-            ft = limit if ft_trial > 0.0 else -limit
-        wall_node_dissipation[i, w, 0] = _friction_dissipation(ft_history, ft, slide_rate * dt, kt)
-        wall_node_dissipation[i, w, 1] = -fn_damping * gap_rate * dt
-        wall_node_dashpot_force[i, w] = fn_damping
-        wall_ft_new[i, w, 0] = ft
-        wall_node_force[i, w, 0] = fn * nx + ft * tx
-        wall_node_force[i, w, 1] = fn * ny + ft * ty
-        wall_node_energy[i, w] = 0.5 * kn * gap * gap + 0.5 * ft * ft / kt
+    for i in range(first, last):
+        node = contact_nodes[i]
+        h = node_size[node]
+        normal_per_length = normal_penalty / h
+        tangential_per_length = tangential_penalty / h
+        for w in range(wall_point.shape[0]):
+            nx = wall_normal[w, 0]
+            ny = wall_normal[w, 1]
+            tx = -ny
+            ty = nx
+            gap = ((position[node, 0] - wall_point[w, 0]) * nx
+                   + (position[node, 1] - wall_point[w, 1]) * ny)
+            wall_node_force[i, w, 0] = 0.0
+            wall_node_force[i, w, 1] = 0.0
+            wall_node_energy[i, w] = 0.0
+            wall_node_dissipation[i, w, 0] = 0.0
+            wall_node_dissipation[i, w, 1] = 0.0
+            wall_node_dashpot_force[i, w] = 0.0
+            wall_ft_new[i, w, 0] = 0.0
+            wall_ft_new[i, w, 1] = 0.0
+            ft_history = wall_ft_old[i, w, 0]
+            length = _contact_length(wall_ft_old[i, w, 1], node_tributary[node])
+            if gap >= 0.0:
+                if ft_history != 0.0:
+                    kt = tangential_per_length * length
+                    wall_node_dissipation[i, w, 0] = 0.5 * ft_history * ft_history / kt
+                continue
+            wall_ft_new[i, w, 1] = length
+            kn = normal_per_length * length
+            kt = tangential_per_length * length
+            vrx = velocity[node, 0] - wall_velocity[w, 0]
+            vry = velocity[node, 1] - wall_velocity[w, 1]
+            gap_rate = vrx * nx + vry * ny
+            slide_rate = vrx * tx + vry * ty
+            fn_elastic = -kn * gap
+            fn_damping = -2.0 * damping_ratio * np.sqrt(kn * mass[node]) * gap_rate
+            if fn_elastic + fn_damping < 0.0:
+                fn_damping = -fn_elastic
+            fn = fn_elastic + fn_damping
+            ft_trial = ft_history - kt * slide_rate * dt
+            limit = wall_friction[w] * fn
+            ft = ft_trial
+            if abs(ft_trial) > limit:
+                ft = limit if ft_trial > 0.0 else -limit
+            wall_node_dissipation[i, w, 0] = _friction_dissipation(ft_history, ft,
+                                                                   slide_rate * dt, kt)
+            wall_node_dissipation[i, w, 1] = -fn_damping * gap_rate * dt
+            wall_node_dashpot_force[i, w] = fn_damping
+            wall_ft_new[i, w, 0] = ft
+            wall_node_force[i, w, 0] = fn * nx + ft * tx
+            wall_node_force[i, w, 1] = fn * ny + ft * ty
+            wall_node_energy[i, w] = 0.5 * kn * gap * gap + 0.5 * ft * ft / kt
 
 
 @njit(cache=True)
-def _dashpot_mid_step_work(i, dt, position, velocity, velocity_previous, contact_nodes,
-                          pair_start, pair_seg, seg_nodes, pair_xi, pair_state,
-                          pair_dashpot_force, pair_dissipation, wall_normal, wall_velocity,
-                          wall_displacement_step, wall_node_dashpot_force,
-                          wall_node_dissipation):
-    """Complete the dashpot dissipation of contact node ``i``'s contacts for this step (J/m).
+def _dashpot_mid_step_works(first, last, dt, position, velocity, velocity_previous,
+                           contact_nodes, pair_start, pair_seg, seg_nodes, pair_xi, pair_state,
+                           pair_dashpot_force, pair_dissipation, wall_normal, wall_velocity,
+                           wall_displacement_step, wall_node_dashpot_force,
+                           wall_node_dissipation, node_contact_dissipation):
+    """Complete the dashpot dissipation of the contacts of contact nodes ``first`` to
+    ``last - 1`` for this step (J/m).
 
     A force ``f`` applied at step n of the central-difference scheme does the work
     ``f dt (v[n-1/2] + v[n+1/2]) / 2``: it acts on the motion before and after it, and this is
@@ -621,43 +630,45 @@ def _dashpot_mid_step_work(i, dt, position, velocity, velocity_previous, contact
     time step's frequency and the velocity reverses within a step: booked with ``v[n-1/2]``
     alone, a consolidation of 16 breakable grains overstated the dashpot dissipation by 30 J/m
     against 140 J/m of work. Writes ``pair_dissipation[:, 1]`` and ``wall_node_dissipation[i,
-    :, 1]`` and returns their sum for node ``i``.
+    :, 1]`` for the contact nodes ``first <= i < last`` and adds each node's sum to
+    ``node_contact_dissipation[contact_nodes[i], 1]``.
     """
-    node = contact_nodes[i]
-    added = 0.0
-    for p in range(pair_start[i], pair_start[i + 1]):
-        force = pair_dashpot_force[p]
-        if pair_state[p] != 1 or force == 0.0:
-            continue
-        s = pair_seg[p]
-        a = seg_nodes[s, 0]
-        b = seg_nodes[s, 1]
-        xi = pair_xi[p]
-        ex = position[b, 0] - position[a, 0]
-        ey = position[b, 1] - position[a, 1]
-        length = np.sqrt(ex * ex + ey * ey)
-        nx = ey / length
-        ny = -ex / length
-        change = 0.0
-        for d in range(2):
-            dv = (velocity[node, d] - velocity_previous[node, d]
-                  - (1.0 - xi) * (velocity[a, d] - velocity_previous[a, d])
-                  - xi * (velocity[b, d] - velocity_previous[b, d]))
-            change += dv * (nx if d == 0 else ny)
-        work = -force * dt * 0.5 * change
-        pair_dissipation[p, 1] += work
-        added += work
-    for w in range(wall_normal.shape[0]):
-        force = wall_node_dashpot_force[i, w]
-        if force == 0.0:
-            continue
-        change = 0.0
-        for d in range(2):
-            wall_change = wall_velocity[w, d] - wall_displacement_step[w, d] / dt
-            change += (velocity[node, d] - velocity_previous[node, d] - wall_change) \
-                * wall_normal[w, d]
-        work = -force * dt * 0.5 * change
-        wall_node_dissipation[i, w, 1] += work
-        added += work
-    return added
+    for i in range(first, last):
+        node = contact_nodes[i]
+        added = 0.0
+        for p in range(pair_start[i], pair_start[i + 1]):
+            force = pair_dashpot_force[p]
+            if pair_state[p] != 1 or force == 0.0:
+                continue
+            s = pair_seg[p]
+            a = seg_nodes[s, 0]
+            b = seg_nodes[s, 1]
+            xi = pair_xi[p]
+            ex = position[b, 0] - position[a, 0]
+            ey = position[b, 1] - position[a, 1]
+            length = np.sqrt(ex * ex + ey * ey)
+            nx = ey / length
+            ny = -ex / length
+            change = 0.0
+            for d in range(2):
+                dv = (velocity[node, d] - velocity_previous[node, d]
+                      - (1.0 - xi) * (velocity[a, d] - velocity_previous[a, d])
+                      - xi * (velocity[b, d] - velocity_previous[b, d]))
+                change += dv * (nx if d == 0 else ny)
+            work = -force * dt * 0.5 * change
+            pair_dissipation[p, 1] += work
+            added += work
+        for w in range(wall_normal.shape[0]):
+            force = wall_node_dashpot_force[i, w]
+            if force == 0.0:
+                continue
+            change = 0.0
+            for d in range(2):
+                wall_change = wall_velocity[w, d] - wall_displacement_step[w, d] / dt
+                change += (velocity[node, d] - velocity_previous[node, d] - wall_change) \
+                    * wall_normal[w, d]
+            work = -force * dt * 0.5 * change
+            wall_node_dissipation[i, w, 1] += work
+            added += work
+        node_contact_dissipation[node, 1] += added
 

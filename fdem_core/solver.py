@@ -21,14 +21,20 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
-from .bulk import _quad_force
-from .cohesive import _cie_force
-from .contact import _build_candidates, _dashpot_mid_step_work, _segment_contact, _wall_contact
+from .bulk import _quad_forces
+from .cohesive import _cie_forces
+from .contact import (_build_candidates, _dashpot_mid_step_works, _segment_contacts,
+                      _wall_contacts)
 
 STATUS_DONE = 0
 STATUS_GROW_PAIRS = 1
 STATUS_SURFACES_CHANGED = 2
 STATUS_NOT_FINITE = 3
+
+#: Items (elements, CIEs, contact nodes) per block of the driver's parallel loops. The kernels
+#: loop over a block themselves: a call per item, with tens of array arguments whose structures
+#: are copied and reference-counted at every call, cost more than the item's arithmetic.
+BLOCK = 256
 
 # Ledger slots (J/m), see DESIGN §3 "Energy ledger".
 LEDGER_NAMES = ("external_work", "strain_energy", "cohesive_energy", "contact_energy",
@@ -54,21 +60,26 @@ def _transfer_history(old_node, old_seg, old_ft, n_old, new_node, new_seg, new_f
 
 
 @njit(cache=True)
-def _gathered_force(i, node_elem_ptr, node_elem_entry, node_cie_ptr, node_cie_entry,
-                    element_force, cie_force):
-    """Internal force (N/m) on node ``i``: its elements' and CIEs' corner forces, gathered in a
-    fixed order (no scatter-add, so the sum is the same whatever the thread count)."""
-    fx = 0.0
-    fy = 0.0
-    for q in range(node_elem_ptr[i], node_elem_ptr[i + 1]):
-        entry = node_elem_entry[q]
-        fx += element_force[entry // 4, entry % 4, 0]
-        fy += element_force[entry // 4, entry % 4, 1]
-    for q in range(node_cie_ptr[i], node_cie_ptr[i + 1]):
-        entry = node_cie_entry[q]
-        fx += cie_force[entry // 4, entry % 4, 0]
-        fy += cie_force[entry // 4, entry % 4, 1]
-    return fx, fy
+def _gathered_forces(first, last, node_elem_ptr, node_elem_entry, node_cie_ptr, node_cie_entry,
+                     element_force, cie_force, internal_force):
+    """Internal force (N/m) on nodes ``first <= i < last``: their elements' and CIEs' corner
+    forces, gathered in a fixed order (no scatter-add, so the sum is the same whatever the
+    thread count). An entry is ``4 * item + corner``."""
+    element_corners = element_force.reshape((-1, 2))
+    cie_corners = cie_force.reshape((-1, 2))
+    for i in range(first, last):
+        fx = 0.0
+        fy = 0.0
+        for q in range(node_elem_ptr[i], node_elem_ptr[i + 1]):
+            entry = node_elem_entry[q]
+            fx += element_corners[entry, 0]
+            fy += element_corners[entry, 1]
+        for q in range(node_cie_ptr[i], node_cie_ptr[i + 1]):
+            entry = node_cie_entry[q]
+            fx += cie_corners[entry, 0]
+            fy += cie_corners[entry, 1]
+        internal_force[i, 0] = fx
+        internal_force[i, 1] = fy
 
 
 @njit(parallel=True, cache=True)
@@ -185,53 +196,62 @@ def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild, first_is_n
                 build_position[i, 0] = position[contact_nodes[i], 0]
                 build_position[i, 1] = position[contact_nodes[i], 1]
         # 3. Internal forces.
-        for e in prange(n_elements):
-            _quad_force(e, position, velocity, element_nodes, shape_gradient, element_area,
-                        hourglass_vector, element_lame_lambda[e], element_shear_modulus[e],
-                        hourglass_coefficient,
-                        bulk_damping_beta, element_force, element_stress,
-                        element_strain_energy, element_damping_power)
-            element_damping_energy[e] += element_damping_power[e] * dt
-        for c in prange(n_cie):
-            _cie_force(c, step, position, velocity, cie_nodes, cie_weight, kn0, ks0,
-                       tensile_strength, cohesion, tan_friction_angle, fracture_energy_1,
-                       fracture_energy_2, mixed_law, mixed_exponent, cie_friction,
-                       cie_damping_beta, release_fraction,
-                       point_initiated, point_damage, point_dm0, point_teff0, point_dmf,
-                       point_dm_max, point_slip, point_traction, point_separation,
-                       point_released, cie_failure_step, cie_failure_mode, cie_released,
-                       cie_fracture_energy, cie_friction_energy, cie_elastic_energy,
-                       cie_damping_power, cie_force)
-            cie_damping_energy[c] += cie_damping_power[c] * dt
-        for i in prange(n_nodes):
-            fx, fy = _gathered_force(i, node_elem_ptr, node_elem_entry, node_cie_ptr,
-                                     node_cie_entry, element_force, cie_force)
-            internal_force[i, 0] = fx
-            internal_force[i, 1] = fy
-            contact_force[i, 0] = 0.0
-            contact_force[i, 1] = 0.0
+        for b in prange((n_elements + BLOCK - 1) // BLOCK):
+            first = b * BLOCK
+            last = min(first + BLOCK, n_elements)
+            _quad_forces(first, last, position, velocity, element_nodes, shape_gradient,
+                         element_area, hourglass_vector, element_lame_lambda,
+                         element_shear_modulus, hourglass_coefficient, bulk_damping_beta,
+                         element_force, element_stress, element_strain_energy,
+                         element_damping_power)
+            for e in range(first, last):
+                element_damping_energy[e] += element_damping_power[e] * dt
+        for b in prange((n_cie + BLOCK - 1) // BLOCK):
+            first = b * BLOCK
+            last = min(first + BLOCK, n_cie)
+            _cie_forces(first, last, step, position, velocity, cie_nodes, cie_weight, kn0, ks0,
+                        tensile_strength, cohesion, tan_friction_angle, fracture_energy_1,
+                        fracture_energy_2, mixed_law, mixed_exponent, cie_friction,
+                        cie_damping_beta, release_fraction,
+                        point_initiated, point_damage, point_dm0, point_teff0, point_dmf,
+                        point_dm_max, point_slip, point_traction, point_separation,
+                        point_released, cie_failure_step, cie_failure_mode, cie_released,
+                        cie_fracture_energy, cie_friction_energy, cie_elastic_energy,
+                        cie_damping_power, cie_force)
+            for c in range(first, last):
+                cie_damping_energy[c] += cie_damping_power[c] * dt
+        for b in prange((n_nodes + BLOCK - 1) // BLOCK):
+            first = b * BLOCK
+            last = min(first + BLOCK, n_nodes)
+            _gathered_forces(first, last, node_elem_ptr, node_elem_entry, node_cie_ptr,
+                             node_cie_entry, element_force, cie_force, internal_force)
+            for i in range(first, last):
+                contact_force[i, 0] = 0.0
+                contact_force[i, 1] = 0.0
         # 4. Contact forces.
-        for i in prange(n_contact):
-            _segment_contact(i, dt, position, velocity, mass, contact_nodes, node_tributary,
-                             node_size, node_body, node_seg_ptr, node_seg, pair_start,
-                             pair_seg, seg_nodes,
-                             seg_element, element_nodes, seg_body, seg_size, seg_fan_ptr,
-                             seg_fan, normal_penalty,
-                             tangential_penalty, friction, contact_damping, pair_ft_old,
-                             pair_ft_new, pair_force, pair_xi, pair_gap, pair_state,
-                             pair_energy, pair_dissipation, pair_dashpot_force)
-            _wall_contact(i, dt, position, velocity, mass, contact_nodes, node_tributary,
-                          node_size, wall_point, wall_normal, wall_velocity, wall_friction,
-                          normal_penalty, tangential_penalty, contact_damping, wall_ft_old,
-                          wall_ft_new, wall_node_force, wall_node_energy,
-                          wall_node_dissipation, wall_node_dashpot_force)
-            node = contact_nodes[i]
-            for p in range(pair_start[i], pair_start[i + 1]):
-                node_contact_dissipation[node, 0] += pair_dissipation[p, 0]
-                node_contact_dissipation[node, 1] += pair_dissipation[p, 1]
-            for w in range(n_walls):
-                node_contact_dissipation[node, 0] += wall_node_dissipation[i, w, 0]
-                node_contact_dissipation[node, 1] += wall_node_dissipation[i, w, 1]
+        for b in prange((n_contact + BLOCK - 1) // BLOCK):
+            first = b * BLOCK
+            last = min(first + BLOCK, n_contact)
+            _segment_contacts(first, last, dt, position, velocity, mass, contact_nodes,
+                              node_tributary, node_size, node_body, node_seg_ptr, node_seg,
+                              pair_start, pair_seg, seg_nodes, seg_element, element_nodes,
+                              seg_body, seg_size, seg_fan_ptr, seg_fan, normal_penalty,
+                              tangential_penalty, friction, contact_damping, pair_ft_old,
+                              pair_ft_new, pair_force, pair_xi, pair_gap, pair_state,
+                              pair_energy, pair_dissipation, pair_dashpot_force)
+            _wall_contacts(first, last, dt, position, velocity, mass, contact_nodes,
+                           node_tributary, node_size, wall_point, wall_normal, wall_velocity,
+                           wall_friction, normal_penalty, tangential_penalty, contact_damping,
+                           wall_ft_old, wall_ft_new, wall_node_force, wall_node_energy,
+                           wall_node_dissipation, wall_node_dashpot_force)
+            for i in range(first, last):
+                node = contact_nodes[i]
+                for p in range(pair_start[i], pair_start[i + 1]):
+                    node_contact_dissipation[node, 0] += pair_dissipation[p, 0]
+                    node_contact_dissipation[node, 1] += pair_dissipation[p, 1]
+                for w in range(n_walls):
+                    node_contact_dissipation[node, 0] += wall_node_dissipation[i, w, 0]
+                    node_contact_dissipation[node, 1] += wall_node_dissipation[i, w, 1]
         for p in range(max(pair_count[0], 0)):
             for col in range(pair_ft_old.shape[1]):
                 pair_ft_old[p, col] = pair_ft_new[p, col]
@@ -297,7 +317,7 @@ def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild, first_is_n
                 velocity[i, d] = v_old + dt * force / mass[i]
                 if damp != 0.0:
                     # Its work at the mean of the velocities before and after the step, as
-                    # for every force of the scheme (see contact._dashpot_mid_step_work);
+                    # for every force of the scheme (see contact._dashpot_mid_step_works);
                     # with v_old alone, a spinning damped disc booked 6-20 % too much.
                     node_local_damping_energy[i] += -damp * dt * 0.5 * (v_old + velocity[i, d])
         for j in range(fixed_nodes.shape[0]):
@@ -331,12 +351,15 @@ def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild, first_is_n
                 wall_velocity[w, 0] = speed * wall_normal[w, 0]
                 wall_velocity[w, 1] = speed * wall_normal[w, 1]
         # Contact dashpots: their work with the velocity after the step too (leapfrog).
-        for i in prange(n_contact):
-            node_contact_dissipation[contact_nodes[i], 1] += _dashpot_mid_step_work(
-                i, dt, position, velocity, velocity_previous, contact_nodes, pair_start,
-                pair_seg, seg_nodes, pair_xi, pair_state, pair_dashpot_force,
-                pair_dissipation, wall_normal, wall_velocity, wall_displacement_step,
-                wall_node_dashpot_force, wall_node_dissipation)
+        for b in prange((n_contact + BLOCK - 1) // BLOCK):
+            first = b * BLOCK
+            last = min(first + BLOCK, n_contact)
+            _dashpot_mid_step_works(first, last, dt, position, velocity, velocity_previous,
+                                    contact_nodes, pair_start, pair_seg, seg_nodes, pair_xi,
+                                    pair_state, pair_dashpot_force, pair_dissipation,
+                                    wall_normal, wall_velocity, wall_displacement_step,
+                                    wall_node_dashpot_force, wall_node_dissipation,
+                                    node_contact_dissipation)
         # Health and topology.
         finite = True
         for w in range(n_walls):

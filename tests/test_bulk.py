@@ -9,7 +9,7 @@ import pytest
 from numba import njit, prange
 
 from fdem_core.bulk import (
-    _quad_force,
+    _quad_forces,
     assemble_nodal,
     bulk_geometry,
     lame_parameters,
@@ -187,9 +187,11 @@ def test_kernel_in_prange_driver_is_bit_identical_to_serial():
     @njit(parallel=True)
     def parallel_driver(position, velocity, elements, B, area, gamma, lam, mu, c_hg, beta,
                         force, stress, energy, power):
-        for e in prange(elements.shape[0]):
-            _quad_force(e, position, velocity, elements, B, area, gamma, lam, mu, c_hg, beta,
-                        force, stress, energy, power)
+        # blocks of 5 elements (not a divisor of the element count: a short last block)
+        n_blocks = (elements.shape[0] + 4) // 5
+        for b in prange(n_blocks):
+            _quad_forces(5 * b, min(5 * b + 5, elements.shape[0]), position, velocity, elements,
+                         B, area, gamma, lam, mu, c_hg, beta, force, stress, energy, power)
 
     rng = np.random.default_rng(20)
     X, elements, h = structured_mesh(6, 1.0e-2, jitter=0.2, rng=rng)
@@ -199,7 +201,9 @@ def test_kernel_in_prange_driver_is_bit_identical_to_serial():
     serial = forces(x, v, elements, geometry, 0.7, 1e-6)
     m = len(elements)
     parallel = (np.empty((m, 4, 2)), np.empty((m, 3)), np.empty(m), np.empty(m))
-    parallel_driver(x, v, elements, *geometry, LAME_LAMBDA, SHEAR_MODULUS, 0.7, 1e-6, *parallel)
+    assert m % 5 != 0
+    parallel_driver(x, v, elements, *geometry, np.full(m, LAME_LAMBDA), np.full(m, SHEAR_MODULUS),
+                    0.7, 1e-6, *parallel)
     for a, b in zip(serial, parallel, strict=True):
         assert np.array_equal(a, b)
 

@@ -10,7 +10,7 @@ from numba import njit, prange
 from fdem_core.cohesive import (
     CohesiveLaw,
     CohesiveState,
-    _cie_force,
+    _cie_forces,
     cohesive_forces,
     penalty_stiffness,
     traction_separation_path,
@@ -413,10 +413,13 @@ def test_cie_sliding_under_compression_dissipates_coulomb_work():
 @njit(parallel=True)
 def _parallel_cohesive_forces(step, position, velocity, nodes, weight, kn0, ks0, p0, p1, p2,
                               p3, p4, p5, p6, p7, p8, p9, s):
-    for c in prange(nodes.shape[0]):
-        _cie_force(c, step, position, velocity, nodes, weight, kn0, ks0, p0, p1, p2, p3, p4,
-                   p5, p6, p7, p8, p9, s[0], s[1], s[2], s[3], s[4], s[5], s[6], s[7], s[8],
-                   s[9], s[10], s[11], s[12], s[13], s[14], s[15], s[16], s[17])
+    # blocks of 5 CIEs (not a divisor of the CIE count: a short last block)
+    n_cie = nodes.shape[0]
+    for b in prange((n_cie + 4) // 5):
+        _cie_forces(5 * b, min(5 * b + 5, n_cie), step, position, velocity, nodes, weight, kn0,
+                    ks0, p0, p1, p2, p3, p4, p5, p6, p7, p8, p9, s[0], s[1], s[2], s[3], s[4],
+                    s[5], s[6], s[7], s[8], s[9], s[10], s[11], s[12], s[13], s[14], s[15],
+                    s[16], s[17])
 
 
 def state_arrays(state):

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from fdem_core.contact import _dashpot_mid_step_work, _segment_contact, _wall_contact
+from fdem_core.contact import _dashpot_mid_step_works, _segment_contacts, _wall_contacts
 
 KN, KT = 2e10, 1e10  # alpha E (Pa)
 MU, ZETA, DT = 0.4, 0.2, 1e-7
@@ -49,10 +49,9 @@ def test_wall_contact_matches_reference():
     force = np.zeros((n, n_walls, 2))
     energy = np.zeros((n, n_walls))
     dissipation = np.zeros((n, n_walls, 2))
-    for i in range(n):
-        _wall_contact(i, DT, position, velocity, mass, contact_nodes, tributary, size, point,
-                      normal, wall_velocity, friction, KN, KT, ZETA, history, history_new,
-                      force, energy, dissipation, np.zeros((n, n_walls)))
+    _wall_contacts(0, n, DT, position, velocity, mass, contact_nodes, tributary, size, point,
+                   normal, wall_velocity, friction, KN, KT, ZETA, history, history_new,
+                   force, energy, dissipation, np.zeros((n, n_walls)))
     ft_new = history_new[:, :, 0]
     length = history_new[:, :, 1]
     touching = 0
@@ -142,7 +141,7 @@ def test_segment_contact_matches_reference():
         state = np.zeros(4, dtype=np.int8)
         energy = np.zeros(4)
         dissipation = np.zeros((4, 2))
-        _segment_contact(0, DT, position, velocity, mass, contact_nodes, tributary, size,
+        _segment_contacts(0, 1, DT, position, velocity, mass, contact_nodes, tributary, size,
                          node_body, node_seg_ptr, node_seg, pair_start, pair_seg, seg_nodes,
                          seg_element,
                          element_nodes, seg_body, seg_size, np.zeros(7, dtype=np.int64),
@@ -242,8 +241,8 @@ def _one_node_in_a_square(slave, velocity_slave, outward, held_on=None, held_len
     out = dict(new=np.zeros((4, 3)), force=np.zeros((4, 2)), xi=np.zeros(4), gap=np.zeros(4),
                state=np.zeros(4, dtype=np.int8), energy=np.zeros(4),
                dissipation=np.zeros((4, 2)))
-    _segment_contact(0, DT, position, velocity, mass, np.array([4], dtype=np.int64), tributary,
-                     size, node_body, np.array([0, 2], dtype=np.int64),
+    _segment_contacts(0, 1, DT, position, velocity, mass, np.array([4], dtype=np.int64),
+                      tributary, size, node_body, np.array([0, 2], dtype=np.int64),
                      np.array([4, 5], dtype=np.int64), np.array([0, 4], dtype=np.int64),
                      np.arange(4, dtype=np.int64), seg_nodes, seg_element, element_nodes,
                      seg_body, seg_size, np.zeros(7, dtype=np.int64), np.zeros(0, dtype=np.int64),
@@ -297,7 +296,7 @@ def _square_history(slave, history_row):
     new = np.zeros((4, 3))
     state = np.zeros(4, dtype=np.int8)
     energy = np.zeros(4)
-    _segment_contact(0, DT, position, np.zeros((7, 2)), np.full(7, 1e-3),
+    _segment_contacts(0, 1, DT, position, np.zeros((7, 2)), np.full(7, 1e-3),
                      np.array([4], dtype=np.int64), np.full(7, h), np.full(7, h),
                      np.array([0, 0, 0, 0, 1, 1, 1], dtype=np.int64),
                      np.array([0, 2], dtype=np.int64), np.array([4, 5], dtype=np.int64),
@@ -362,11 +361,14 @@ def test_dashpot_work_is_completed_at_the_mean_velocity():
     wall_before, wall_after = np.array([[0.0, 0.02]]), np.array([[0.0, -0.03]])
     dissipation = np.full((1, 2), 0.25)
     wall_dissipation = np.full((1, 1, 2), 0.5)
-    added = _dashpot_mid_step_work(
-        0, DT, position, after, before, np.array([2], dtype=np.int64),
+    node_dissipation = np.full((3, 2), 0.125)
+    _dashpot_mid_step_works(
+        0, 1, DT, position, after, before, np.array([2], dtype=np.int64),
         np.array([0, 1], dtype=np.int64), np.array([0], dtype=np.int64), seg_nodes,
         np.array([xi]), np.array([1], dtype=np.int8), np.array([force]), dissipation,
-        wall_normal, wall_after, wall_before * DT, np.array([[2 * force]]), wall_dissipation)
+        wall_normal, wall_after, wall_before * DT, np.array([[2 * force]]), wall_dissipation,
+        node_dissipation)
+    added = node_dissipation[2, 1] - 0.125
 
     def rate(v):
         return (v[2] - ((1 - xi) * v[0] + xi * v[1])) @ normal
@@ -378,6 +380,9 @@ def test_dashpot_work_is_completed_at_the_mean_velocity():
     assert wall_dissipation[0, 0, 1] == pytest.approx(0.5 + wall_part, rel=1e-12)
     assert added == pytest.approx(pair_part + wall_part, rel=1e-12)
     assert dissipation[0, 0] == 0.25 and wall_dissipation[0, 0, 0] == 0.5  # friction untouched
+    # only the slave node's damping column is added to
+    assert node_dissipation[2, 0] == 0.125
+    np.testing.assert_array_equal(node_dissipation[:2], 0.125)
 
 
 
@@ -410,7 +415,7 @@ def _node_under_a_joint(master, elements, slave, fans, held_on=None):
     out = dict(new=np.zeros((2, 3)), force=np.zeros((2, 2)), xi=np.zeros(2), gap=np.zeros(2),
                state=np.zeros(2, dtype=np.int8), energy=np.zeros(2),
                dissipation=np.zeros((2, 2)))
-    _segment_contact(0, DT, position, np.zeros((n, 2)), np.full(n, 1e-3),
+    _segment_contacts(0, 1, DT, position, np.zeros((n, 2)), np.full(n, 1e-3),
                      np.array([k], dtype=np.int64), np.full(n, h), np.full(n, h), node_body,
                      np.array([0, 2], dtype=np.int64), np.array([2, 3], dtype=np.int64),
                      np.array([0, 2], dtype=np.int64), np.arange(2, dtype=np.int64), seg_nodes,
