@@ -447,30 +447,45 @@ def _cie_forces(first, last, step, position, velocity, cie_nodes, cie_weight, kn
             delta_s_old = point_separation[c, k, 1]
             traction_n_old = point_traction[c, k, 0]
             traction_s_old = point_traction[c, k, 1]
-            psi_old = _stored_energy(delta_n_old, delta_s_old, point_damage[c, k],
-                                     point_slip[c, k], k_n, k_s)
-
-            (tn, ts, initiated, new_mode, damage, dm0, teff0, dmf, dm_max, slip, psi,
-             fracture_increment, friction_increment) = _traction_separation(
-                delta_n, delta_s, delta_n_old, delta_s_old, traction_n_old, traction_s_old,
-                k_n, k_s, tensile_strength, cohesion, tan_friction_angle, fracture_energy_1,
-                fracture_energy_2, mixed_law, mixed_exponent, friction,
-                point_initiated[c, k], point_damage[c, k], point_dm0[c, k], point_teff0[c, k],
-                point_dmf[c, k], point_dm_max[c, k], point_slip[c, k])
-
-            point_initiated[c, k] = initiated
-            point_damage[c, k] = damage
-            point_dm0[c, k] = dm0
-            point_teff0[c, k] = teff0
-            point_dmf[c, k] = dmf
-            point_dm_max[c, k] = dm_max
-            point_slip[c, k] = slip
+            if (point_initiated[c, k] == 0 and _initiation_excess(
+                    delta_n, delta_s, k_n, k_s, tensile_strength, cohesion,
+                    tan_friction_angle)[0] < 0.0):
+                # Intact and below the initiation surface (most points, most steps): the law is
+                # linear, so the trapezoidal work is the change of stored energy and nothing is
+                # dissipated. The same tractions and state as _traction_separation gives, with
+                # its damage variables neither read nor written (memory is most of the cost).
+                damage = 0.0
+                tn = k_n * delta_n
+                ts = k_s * delta_s
+                if delta_n >= 0.0:
+                    point_slip[c, k] = delta_s
+                psi_old = _stored_energy(delta_n_old, delta_s_old, 0.0, 0.0, k_n, k_s)
+                psi = _stored_energy(delta_n, delta_s, 0.0, 0.0, k_n, k_s)
+                fracture_increment = 0.0
+                friction_increment = 0.0
+            else:
+                psi_old = _stored_energy(delta_n_old, delta_s_old, point_damage[c, k],
+                                         point_slip[c, k], k_n, k_s)
+                (tn, ts, initiated, new_mode, damage, dm0, teff0, dmf, dm_max, slip, psi,
+                 fracture_increment, friction_increment) = _traction_separation(
+                    delta_n, delta_s, delta_n_old, delta_s_old, traction_n_old,
+                    traction_s_old, k_n, k_s, tensile_strength, cohesion, tan_friction_angle,
+                    fracture_energy_1, fracture_energy_2, mixed_law, mixed_exponent, friction,
+                    point_initiated[c, k], point_damage[c, k], point_dm0[c, k],
+                    point_teff0[c, k], point_dmf[c, k], point_dm_max[c, k], point_slip[c, k])
+                point_initiated[c, k] = initiated
+                point_damage[c, k] = damage
+                point_dm0[c, k] = dm0
+                point_teff0[c, k] = teff0
+                point_dmf[c, k] = dmf
+                point_dm_max[c, k] = dm_max
+                point_slip[c, k] = slip
+                if new_mode != 0 and cie_failure_mode[c] == 0:
+                    cie_failure_mode[c] = new_mode
             point_traction[c, k, 0] = tn
             point_traction[c, k, 1] = ts
             point_separation[c, k, 0] = delta_n
             point_separation[c, k, 1] = delta_s
-            if new_mode != 0 and cie_failure_mode[c] == 0:
-                cie_failure_mode[c] = new_mode
 
             # stiffness-proportional damping on the separation rates only
             if delta_n > 0.0:

@@ -196,6 +196,7 @@ def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild, first_is_n
                 build_position[i, 0] = position[contact_nodes[i], 0]
                 build_position[i, 1] = position[contact_nodes[i], 1]
         # 3. Internal forces.
+        n_changed = 0
         for b in prange((n_elements + BLOCK - 1) // BLOCK):
             first = b * BLOCK
             last = min(first + BLOCK, n_elements)
@@ -220,6 +221,11 @@ def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild, first_is_n
                         cie_damping_power, cie_force)
             for c in range(first, last):
                 cie_damping_energy[c] += cie_damping_power[c] * dt
+                # A CIE that failed or was released (whole or at one point) in this step
+                # changes the contact surfaces (counted here, while its state is in cache).
+                if (cie_failure_step[c] == step or cie_released[c] == 1
+                        or point_released[c, 0] == 1 or point_released[c, 1] == 1):
+                    n_changed += 1
         for b in prange((n_nodes + BLOCK - 1) // BLOCK):
             first = b * BLOCK
             last = min(first + BLOCK, n_nodes)
@@ -367,13 +373,6 @@ def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild, first_is_n
                 finite = False
         if not finite:
             return STATUS_NOT_FINITE, k + 1, 0
-        # A CIE that failed or was released (whole or at one point) in this step changes the
-        # contact surfaces.
-        n_changed = 0
-        for c in prange(n_cie):
-            if (cie_failure_step[c] == step or cie_released[c] == 1
-                    or point_released[c, 0] == 1 or point_released[c, 1] == 1):
-                n_changed += 1
         if n_changed > 0:
             return STATUS_SURFACES_CHANGED, k + 1, 0
     return STATUS_DONE, n_steps, 0
