@@ -559,6 +559,23 @@ class Simulation:
         """
         return np.where(self.fixed != 0, self._reaction_previous, 0.0)
 
+    def wall_contact_coefficients(self, wall: int) -> tuple[float, float]:
+        """Summed normal stiffness (N/m per m) and dashpot coefficient (N s/m per m) of the
+        contacts ``wall`` held in the last step, as the contact kernel computes them
+        (``kn = normal penalty / h * contact length``, ``c = 2 zeta sqrt(kn m)`` per node).
+
+        A servo-controlled wall moving by ``dv`` changes the force it carries by ``c dv`` at
+        once and by ``kn dv dt`` per step; these sums set the servo's stability bound
+        (:func:`fdem_core.biaxial.stable_servo_gain`).
+        """
+        length = self._wall_ft_new[:, wall, 1]
+        touching = np.flatnonzero(length > 0.0)
+        nodes = self._contact_nodes[touching]
+        stiffness = (self.contact.normal_penalty_factor * self.material.youngs_modulus
+                     / self.node_size[nodes] * length[touching])
+        dashpot = 2.0 * self.contact.damping_ratio * np.sqrt(stiffness * self.mass[nodes])
+        return float(stiffness.sum()), float(dashpot.sum())
+
     def wall_normal_force(self, wall: int) -> float:
         """Compressive normal force (N/m) carried by ``wall``."""
         return float(-self._wall_force[wall] @ self.wall_normal[wall])

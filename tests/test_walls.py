@@ -51,3 +51,55 @@ def test_prescribed_wall_work_equals_force_times_travel():
     ledger = sim.energy()
     assert ledger["external_work"] == pytest.approx(work, rel=0.02)
     assert abs(ledger["energy_balance_error"]) < 0.01 * ledger["external_work"]
+
+
+def _servo_block():
+    sim = fc.Simulation(_block(), contact=fc.ContactParameters(damping_ratio=0.5))
+    sim.add_wall((0.0, 0.0), (0.0, 1.0))
+    top = sim.add_wall((0.0, HEIGHT - 2e-6), (0.0, -1.0))  # pressed in a little: in contact
+    sim.run(1)
+    return sim, top
+
+
+def _servo_run(sim, top, gain_of, target, controls=300, every=20):
+    """Run ``controls`` control intervals, resetting the servo gain from the wall's contacts
+    as the biaxial test does; the carried force at every step of the last interval."""
+    for _ in range(controls):
+        sim.set_wall_servo(top, target, gain_of(sim), max_speed=5.0)
+        sim.run(every)
+    return np.array([sim.run(1).wall_normal_force(top) for _ in range(every)])
+
+
+def test_stable_servo_gain_bound():
+    from fdem_core.biaxial import SERVO_LOOP_BOUND, stable_servo_gain
+
+    assert stable_servo_gain(2.0, 0.0, 0.0, 1e-7) == 2.0  # no contact: nothing to bound
+    assert stable_servo_gain(1e-9, 1e9, 1e3, 1e-7) == 1e-9  # below the bound: unchanged
+    # capped at 2 g c + g k dt = SERVO_LOOP_BOUND
+    capped = stable_servo_gain(1.0, 1e9, 1e3, 1e-7)
+    assert 2 * capped * 1e3 + capped * 1e9 * 1e-7 == pytest.approx(SERVO_LOOP_BOUND)
+
+
+def test_servo_beyond_its_loop_bound_rings_and_the_capped_gain_settles():
+    """A servo whose loop gain 2a + b (a = g c, b = g k dt) is too large alternates every
+    step (beyond 2 with the nodes held; with their own motion this block rings from 1.3);
+    stable_servo_gain caps a too large gain so that the wall holds its force."""
+    from fdem_core.biaxial import stable_servo_gain
+
+    target = 1e6 * WIDTH
+    sim, top = _servo_block()
+    stiffness, dashpot = sim.wall_contact_coefficients(top)
+    # the node count touching the wall and the kernel's coefficients
+    touching = int(np.count_nonzero(sim._wall_ft_new[:, top, 1] > 0))
+    assert touching == 9  # the top row of the 8 x 4 block
+    assert stiffness > 0 and dashpot > 0
+
+    ringing = 1.5 / (2.0 * dashpot + stiffness * sim.dt)  # 2a + b = 1.5
+    rung = _servo_run(sim, top, lambda s: ringing, target)
+    assert np.ptp(rung) > 0.5 * target  # rings by more than half the target, for ever
+
+    sim, top = _servo_block()
+    held = _servo_run(sim, top, lambda s: stable_servo_gain(
+        1.0, *s.wall_contact_coefficients(top), s.dt), target)
+    assert np.mean(held) == pytest.approx(target, rel=0.01)
+    assert np.ptp(held) < 0.01 * target
