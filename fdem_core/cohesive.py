@@ -522,7 +522,9 @@ def _cie_forces(first, last, step, position, velocity, cie_nodes, cie_weight, kn
 
         if cie_failure_step[c] < 0 and point_damage[c, 0] >= 1.0 and point_damage[c, 1] >= 1.0:
             cie_failure_step[c] = step
-        cie_fracture_energy[c] += weight * (fracture_0 + fracture_1)
+        # (only where something was dissipated: an untouched slot costs no memory traffic)
+        if fracture_0 + fracture_1 != 0.0:
+            cie_fracture_energy[c] += weight * (fracture_0 + fracture_1)
 
         if cie_failure_step[c] >= 0 and (far_0 or far_1 or any_point_released):
             # Released in this step: it applies no force, so the work done on it in this step is the
@@ -561,7 +563,8 @@ def _cie_forces(first, last, step, position, velocity, cie_nodes, cie_weight, kn
             point_traction[c, 1, 0] = 0.0
             point_traction[c, 1, 1] = 0.0
 
-        cie_friction_energy[c] += weight * (friction_0 + friction_1)
+        if friction_0 + friction_1 != 0.0:
+            cie_friction_energy[c] += weight * (friction_0 + friction_1)
         cie_elastic_energy[c] = weight * (psi_0 + psi_1)
         cie_damping_power[c] = damping_power
         # f_int = dpsi/dx: +F on face B, -F on face A; corners (a0, a1, b1, b0)
