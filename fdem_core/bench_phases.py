@@ -190,7 +190,7 @@ def phase_times(sim, repeats: int = 20) -> dict:
         sim._seg_fan_ptr, sim._seg_fan, sim.contact.normal_penalty_factor * E,
         sim.contact.tangential_penalty_factor * E,
         sim.contact.friction, sim.contact.damping_ratio, sim._pair_ft_old.copy(),
-        np.zeros((capacity, 2)), np.zeros((capacity, 2)), np.zeros(capacity),
+        np.zeros_like(sim._pair_ft_old), np.zeros((capacity, 2)), np.zeros(capacity),
         np.zeros(capacity), np.zeros(capacity, dtype=np.int8), np.zeros(capacity),
         np.zeros((capacity, 2)), np.zeros(capacity), sim.wall_point, sim.wall_normal,
         sim.wall_velocity, sim.wall_friction, sim._wall_ft_old.copy(),
