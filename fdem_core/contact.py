@@ -375,7 +375,7 @@ def _segment_contacts(first, last, dt, position, velocity, mass, contact_nodes, 
     force, N/m, along the master tangent; 1 the contact length, m; 2 the initial-penetration
     offset, m, see below), ``pair_energy`` (stored, J/m) and ``pair_dissipation`` (friction and
     dashpot energy dissipated this step, J/m, split as [friction, damping] in columns 0 and 1;
-    the damping is completed by :func:`_dashpot_mid_step_work` once the new velocities are
+    the damping is completed by :func:`_dashpot_mid_step_works` once the new velocities are
     known) and
     ``pair_dashpot_force`` (normal dashpot force, N/m).
     Only one segment per (slave node, master body) is active; for contacts inside one body

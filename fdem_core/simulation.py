@@ -82,7 +82,7 @@ def _segment_fans(mesh: Mesh, seg_nodes: np.ndarray, seg_element: np.ndarray):
     Where a surface vertex is shared by three or more elements, those in the middle have no
     face on the surface: a node that penetrated into one of them is inside the master body but
     inside the element of no face, and the contact kernel accepts a face at that vertex when
-    the node is inside one of these elements (:func:`fdem_core.contact._segment_contact`).
+    the node is inside one of these elements (:func:`fdem_core.contact._segment_contacts`).
     Elements with a face on the surface are left out: a node in one of them is in contact with
     that face, and the face next to it must not take it over (its line lies at another depth:
     two discs colliding head on then gained 5 % of their kinetic energy). Twins (same
