@@ -365,11 +365,11 @@ def _cie_forces(first, last, step, position, velocity, cie_nodes, cie_weight, kn
         Output: internal force (N/m) on each corner, in the order of ``cie_nodes``.
     """
     for c in range(first, last):
-        for corner in range(4):
-            cie_force[c, corner, 0] = 0.0
-            cie_force[c, corner, 1] = 0.0
         if cie_released[c] != 0:
             # the faces now interact by contact only
+            for corner in range(4):
+                cie_force[c, corner, 0] = 0.0
+                cie_force[c, corner, 1] = 0.0
             cie_elastic_energy[c] = 0.0
             cie_damping_power[c] = 0.0
             continue
@@ -400,6 +400,71 @@ def _cie_forces(first, last, step, position, velocity, cie_nodes, cie_weight, kn
         ty = my / length
         nx = ty
         ny = -tx
+
+        # Both points intact and below the initiation surface (most CIEs, most steps): the law
+        # is linear and nothing is dissipated, so only the separations, tractions, slips, the
+        # stored energy, the damping power and the forces are written, in one pass without
+        # the per-point bookkeeping below (the same values as the general path, bit for bit).
+        if (point_initiated[c, 0] == 0 and point_initiated[c, 1] == 0
+                and point_released[c, 0] == 0 and point_released[c, 1] == 0):
+            dx0 = position[b0, 0] - position[a0, 0]
+            dy0 = position[b0, 1] - position[a0, 1]
+            dx1 = position[b1, 0] - position[a1, 0]
+            dy1 = position[b1, 1] - position[a1, 1]
+            dn0 = dx0 * nx + dy0 * ny
+            ds0 = dx0 * tx + dy0 * ty
+            dn1 = dx1 * nx + dy1 * ny
+            ds1 = dx1 * tx + dy1 * ty
+            if (_initiation_excess(dn0, ds0, k_n, k_s, tensile_strength, cohesion,
+                                   tan_friction_angle)[0] < 0.0
+                    and _initiation_excess(dn1, ds1, k_n, k_s, tensile_strength, cohesion,
+                                           tan_friction_angle)[0] < 0.0):
+                vx0 = velocity[b0, 0] - velocity[a0, 0]
+                vy0 = velocity[b0, 1] - velocity[a0, 1]
+                vx1 = velocity[b1, 0] - velocity[a1, 0]
+                vy1 = velocity[b1, 1] - velocity[a1, 1]
+                rn0 = vx0 * nx + vy0 * ny
+                rs0 = vx0 * tx + vy0 * ty
+                rn1 = vx1 * nx + vy1 * ny
+                rs1 = vx1 * tx + vy1 * ty
+                tn0 = k_n * dn0
+                ts0 = k_s * ds0
+                tn1 = k_n * dn1
+                ts1 = k_s * ds1
+                point_traction[c, 0, 0] = tn0
+                point_traction[c, 0, 1] = ts0
+                point_traction[c, 1, 0] = tn1
+                point_traction[c, 1, 1] = ts1
+                point_separation[c, 0, 0] = dn0
+                point_separation[c, 0, 1] = ds0
+                point_separation[c, 1, 0] = dn1
+                point_separation[c, 1, 1] = ds1
+                if dn0 >= 0.0:
+                    point_slip[c, 0] = ds0
+                if dn1 >= 0.0:
+                    point_slip[c, 1] = ds1
+                dampn0 = damping_beta * k_n * rn0
+                damps0 = damping_beta * k_s * rs0
+                dampn1 = damping_beta * k_n * rn1
+                damps1 = damping_beta * k_s * rs1
+                cie_damping_power[c] = (weight * (dampn0 * rn0 + damps0 * rs0)
+                                        + weight * (dampn1 * rn1 + damps1 * rs1))
+                cie_elastic_energy[c] = weight * (
+                    _stored_energy(dn0, ds0, 0.0, 0.0, k_n, k_s)
+                    + _stored_energy(dn1, ds1, 0.0, 0.0, k_n, k_s))
+                fx0 = weight * ((tn0 + dampn0) * nx + (ts0 + damps0) * tx)
+                fy0 = weight * ((tn0 + dampn0) * ny + (ts0 + damps0) * ty)
+                fx1 = weight * ((tn1 + dampn1) * nx + (ts1 + damps1) * tx)
+                fy1 = weight * ((tn1 + dampn1) * ny + (ts1 + damps1) * ty)
+                cie_force[c, 0, 0] = -fx0
+                cie_force[c, 0, 1] = -fy0
+                cie_force[c, 3, 0] = fx0
+                cie_force[c, 3, 1] = fy0
+                cie_force[c, 1, 0] = -fx1
+                cie_force[c, 1, 1] = -fy1
+                cie_force[c, 2, 0] = fx1
+                cie_force[c, 2, 1] = fy1
+                continue
 
         # Per point k (two scalars each, no allocation in the driver's parallel loop): stored energy
         # before and after the step, work at the old traction, fracture and friction increments,
@@ -536,6 +601,9 @@ def _cie_forces(first, last, step, position, velocity, cie_nodes, cie_weight, kn
                                                 - (fracture_0 + fracture_1))
             cie_elastic_energy[c] = 0.0
             cie_damping_power[c] = 0.0
+            for corner in range(4):
+                cie_force[c, corner, 0] = 0.0
+                cie_force[c, corner, 1] = 0.0
             for k in range(2):
                 point_traction[c, k, 0] = 0.0
                 point_traction[c, k, 1] = 0.0

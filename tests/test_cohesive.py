@@ -309,6 +309,53 @@ def test_elastic_branch_equals_numpy_reference():
     np.testing.assert_allclose(forces.sum(axis=1), 0.0, atol=1e-12 * np.abs(forces).max())
 
 
+def test_intact_fast_paths_equal_the_general_law_bit_for_bit():
+    """The kernel's shortcuts for intact points equal the full law on the same separations.
+
+    A point marked initiated at an onset it cannot reach (dm0 = dmf / 2, far beyond its
+    separation) has no damage, so the full law (``_traction_separation``) must give what the
+    shortcuts give an intact point: the whole-CIE path when both points are intact, the
+    per-point path when only one is. The only difference allowed is the round-off of the
+    trapezoidal work, which the full law books as friction and the shortcuts do not book.
+    """
+    rng = np.random.default_rng(11)
+    n = 60
+    position, velocity, nodes, weight, kn0, ks0 = random_elastic_mesh(rng, n)
+    law = make_law(damping_beta=1e-7)
+    previous = CohesiveState.empty(n)
+    cohesive_forces(position, velocity, nodes, weight, kn0, ks0, law, previous, 0)
+    moved = position + rng.uniform(-0.05, 0.05, position.shape) * T / KN0
+    unreachable = 1e6 * T / KN0
+
+    def advanced(marked):
+        """Second step from ``previous`` with the points ``marked`` (n, 2) set as initiated."""
+        state = previous.copy()
+        state.point_initiated[marked] = 1
+        state.point_dmf[marked] = 2.0 * unreachable
+        state.point_dm0[marked] = unreachable
+        state.point_dm_max[marked] = unreachable
+        state.point_teff0[marked] = KN0 * unreachable
+        forces = cohesive_forces(moved, velocity, nodes, weight, kn0, ks0, law, state, 1)
+        return forces, state
+
+    none = np.zeros((n, 2), dtype=bool)
+    one = none.copy()
+    one[: n // 2, 0] = True  # half the CIEs: point 0 on the full law, point 1 on the shortcut
+    forces_fast, fast = advanced(none)
+    forces_one, mixed = advanced(one)
+    forces_full, full = advanced(np.ones((n, 2), dtype=bool))
+    for forces, state in ((forces_one, mixed), (forces_full, full)):
+        np.testing.assert_array_equal(forces, forces_fast)
+        for name in ("point_traction", "point_separation", "point_slip", "point_damage",
+                     "cie_elastic_energy", "cie_damping_power", "cie_fracture_energy"):
+            np.testing.assert_array_equal(getattr(state, name), getattr(fast, name), name)
+        assert np.all(np.abs(state.cie_friction_energy) <= 1e-12 * fast.cie_elastic_energy)
+    np.testing.assert_array_equal(fast.cie_friction_energy, 0.0)
+    assert np.all(fast.point_initiated == 0)
+    # the separations were not trivial: some points open, some closed, all below initiation
+    assert (fast.point_separation[:, :, 0] > 0).any() and (fast.point_separation[:, :, 0] < 0).any()
+
+
 def test_forces_are_the_gradient_of_the_stored_energy():
     """f_int = dU/dx (up to the neglected rotation of the frame, second order here)."""
     rng = np.random.default_rng(3)
