@@ -72,13 +72,10 @@ from .run_file import (Snapshot, breakage_and_energy, run_dataset, stored_energy
 from .simulation import Simulation, SimulationError
 from .threads import configured_threads
 
-__all__ = ["BiaxialTest", "RunHealthError", "run_biaxial", "axial_strain_rate",
-           "stable_servo_gain"]
+__all__ = ["BiaxialTest", "RunHealthError", "run_biaxial", "axial_strain_rate"]
 
 # Servo targets are refreshed every this many steps (and at every record).
 _CONTROL_EVERY = 100
-#: Largest loop gain 2 g c + g k dt of a servo wall through its contacts (stable_servo_gain).
-SERVO_LOOP_BOUND = 1.2
 # Cundall's local damping coefficient during consolidation.
 _CONSOLIDATION_DAMPING = 0.7
 # Consolidation is done when every wall is this close to sigma_3 ...
@@ -116,38 +113,6 @@ def axial_strain_rate(inertial_number: float, d50: float, density: float,
                       confining_pressure: float) -> float:
     """Axial strain rate (1/s) of inertial number ``I = rate * d50 * sqrt(rho / σ3)``."""
     return inertial_number / (d50 * math.sqrt(density / confining_pressure))
-
-
-def stable_servo_gain(gain: float, stiffness: float, dashpot: float, dt: float) -> float:
-    """The servo gain (m/s per N/m), reduced where needed so that the wall does not ring.
-
-    A proportional servo moves its wall at ``v = g e`` with ``e`` the force error, and the
-    force it carries responds to the wall's motion through its contacts: by ``c dv`` at once
-    (their dashpots, summed coefficient ``c``) and by ``k v dt`` per step (their springs,
-    summed stiffness ``k``). With the particles held, the error then follows
-    ``e[n+1] = (1 - a - b) e[n] + a e[n-1]``, ``a = g c`` and ``b = g k dt``, whose roots
-    ``lambda^2 - (1 - a - b) lambda - a = 0`` reach -1 when ``2a + b = 2``: the wall then
-    alternates between two speeds every step for ever (seen on a 24-grain breakable sample with
-    25 fragment nodes on a wall: 2a + b = 1.96, wall error stuck at 10-42 %). The nodes' own
-    motion lowers the limit: a servo on a block of 8 x 4 quads held its target to 1e-3 up to
-    2a + b = 1.2 and rang by its target and more from 1.3 on. The gain is capped at
-    ``2a + b <= SERVO_LOOP_BOUND`` (1.2), which leaves the servo as it was wherever it was stable
-    (the 25-grain breakable test sample reaches 1.1 in consolidation).
-
-    Parameters
-    ----------
-    gain : float
-        The gain asked for (m/s per N/m).
-    stiffness, dashpot : float
-        Summed normal stiffness (N/m per m) and dashpot coefficient (N s/m per m) of the wall's
-        contacts (:meth:`fdem_core.simulation.Simulation.wall_contact_coefficients`).
-    dt : float
-        Time step (s).
-    """
-    loop = 2.0 * dashpot + stiffness * dt
-    if loop <= 0.0:
-        return gain
-    return min(gain, SERVO_LOOP_BOUND / loop)
 
 
 @dataclass
@@ -335,9 +300,8 @@ class BiaxialTest:
                 # there (platen_force), so the wall is to carry the rest.
                 target = (2.0 * target - self.platen_force(BOTTOM)
                           - (self.platen_force(w) - self.sim.wall_normal_force(w)))
-            gain = stable_servo_gain(self.gain, *self.sim.wall_contact_coefficients(w),
-                                     self.sim.dt)
-            self.sim.set_wall_servo(w, target, gain, self.speed_cap)
+            # (set_wall_servo caps the gain for the wall's current contacts)
+            self.sim.set_wall_servo(w, target, self.gain, self.speed_cap)
 
     def _press(self, walls):
         """Load ``walls`` by sigma_3 times their length as rigid walls of mass ``wall_mass``.
@@ -685,9 +649,9 @@ def _new_test(assembly: AssemblyData, confining_pressure: float, config: dict) -
                              confining_pressure)
     height = box[3] - box[1]
     # Servo: gain * k * dt small against the sample stiffness (~E per unit length) and the
-    # contact dashpots, and capped at each control step for the wall's current contacts
-    # (stable_servo_gain): with the small time step of a breakable assembly, g c alone can
-    # make the wall ring.
+    # contact dashpots; set_wall_servo caps it at each control step for the wall's current
+    # contacts (stable_servo_gain): with the small time step of a breakable assembly, g c
+    # alone can make the wall ring.
     gain = 0.01 / (material.youngs_modulus * sim.dt)
     records = {name: [] for name in _RECORD_NAMES
                + (_MEMBRANE_RECORD_NAMES if membrane is not None else ())}

@@ -631,8 +631,12 @@ def _dashpot_mid_step_works(first, last, dt, position, velocity, velocity_previo
     alone, a consolidation of 16 breakable grains overstated the dashpot dissipation by 30 J/m
     against 140 J/m of work. Writes ``pair_dissipation[:, 1]`` and ``wall_node_dissipation[i,
     :, 1]`` for the contact nodes ``first <= i < last`` and adds each node's sum to
-    ``node_contact_dissipation[contact_nodes[i], 1]``.
+    ``node_contact_dissipation[contact_nodes[i], 1]``. A zero step (``dt = 0``,
+    ``Simulation.evaluate``) does no work and changes nothing.
     """
+    if dt == 0.0:
+        # (and the wall's velocity over the step, displacement / dt, is undefined)
+        return
     for i in range(first, last):
         node = contact_nodes[i]
         added = 0.0

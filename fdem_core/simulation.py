@@ -29,7 +29,7 @@ from .mesh import Mesh, element_edges
 from .parameters import CohesiveParameters, ContactParameters, Material, SolverParameters
 from .timestep import bulk_frequency_bound, spring_frequency_bound, stable_time_step
 
-__all__ = ["Simulation", "SimulationError"]
+__all__ = ["Simulation", "SimulationError", "stable_servo_gain"]
 
 _MIXED_LAW_CODE = {"bk": 0, "power": 1}
 # Contact results of the last evaluated step, carried over a refresh of the contact surfaces.
@@ -39,6 +39,42 @@ _WALL_RESULTS = ("_wall_node_force", "_wall_node_energy", "_wall_node_dissipatio
                  "_wall_node_dashpot_force")
 # Below this many elements + CIEs per thread, an extra thread costs more than it saves.
 _ITEMS_PER_THREAD = 3000
+
+
+#: Largest loop gain 2 g c + g k dt of a servo wall through its contacts (stable_servo_gain).
+SERVO_LOOP_BOUND = 1.2
+
+
+def stable_servo_gain(gain: float, stiffness: float, dashpot: float, dt: float) -> float:
+    """The servo gain (m/s per N/m), reduced where needed so that the wall does not ring.
+
+    A proportional servo moves its wall at ``v = g e`` with ``e`` the force error, and the
+    force it carries responds to the wall's motion through its contacts: by ``c dv`` at once
+    (their dashpots, summed coefficient ``c``) and by ``k v dt`` per step (their springs,
+    summed stiffness ``k``). With the particles held, the error then follows
+    ``e[n+1] = (1 - a - b) e[n] + a e[n-1]``, ``a = g c`` and ``b = g k dt``, whose roots
+    ``lambda^2 - (1 - a - b) lambda - a = 0`` reach -1 when ``2a + b = 2``: the wall then
+    alternates between two speeds every step for ever (seen on a 24-grain breakable sample with
+    25 fragment nodes on a wall: 2a + b = 1.96, wall error stuck at 10-42 %). The nodes' own
+    motion lowers the limit: a servo on a block of 8 x 4 quads held its target to 1e-3 up to
+    2a + b = 1.2 and rang by its target and more from 1.3 on. The gain is capped at
+    ``2a + b <= SERVO_LOOP_BOUND`` (1.2), which leaves the servo as it was wherever it was stable
+    (the 25-grain breakable test sample reaches 1.1 in consolidation).
+
+    Parameters
+    ----------
+    gain : float
+        The gain asked for (m/s per N/m).
+    stiffness, dashpot : float
+        Summed normal stiffness (N/m per m) and dashpot coefficient (N s/m per m) of the wall's
+        contacts (:meth:`Simulation.wall_contact_coefficients`).
+    dt : float
+        Time step (s).
+    """
+    loop = 2.0 * dashpot + stiffness * dt
+    if loop <= 0.0:
+        return gain
+    return min(gain, SERVO_LOOP_BOUND / loop)
 
 
 class SimulationError(RuntimeError):
@@ -494,7 +530,8 @@ class Simulation:
         self.wall_mode[wall] = 0
         self.wall_velocity[wall] = np.asarray(velocity, dtype=np.float64).reshape(2)
 
-    def set_wall_servo(self, wall: int, target_force: float, gain: float, max_speed: float):
+    def set_wall_servo(self, wall: int, target_force: float, gain: float, max_speed: float,
+                       limit_gain: bool = True):
         """Servo-control ``wall``: normal speed = gain * (target - carried normal force).
 
         Parameters
@@ -510,9 +547,16 @@ class Simulation:
             contacts (a stiff servo otherwise rings against the dashpot every other step).
         max_speed : float
             Bound on the servo speed (m/s).
+        limit_gain : bool
+            Cap the gain for the contacts the wall holds now (:func:`stable_servo_gain`), so
+            that it cannot ring. The cap holds for these contacts: a protocol that keeps a
+            servo on while the contacts change sets it again at each control step (the
+            compaction and the biaxial test do). ``False`` uses ``gain`` as it is.
         """
         if not np.isfinite(target_force) or gain < 0 or max_speed < 0:
             raise ValueError("target_force must be finite, gain and max_speed >= 0")
+        if limit_gain:
+            gain = stable_servo_gain(gain, *self.wall_contact_coefficients(wall), self.dt)
         self.wall_mode[wall] = 1
         self.wall_target_force[wall] = target_force
         self.wall_gain[wall] = gain
@@ -566,7 +610,7 @@ class Simulation:
 
         A servo-controlled wall moving by ``dv`` changes the force it carries by ``c dv`` at
         once and by ``kn dv dt`` per step; these sums set the servo's stability bound
-        (:func:`fdem_core.biaxial.stable_servo_gain`).
+        (:func:`stable_servo_gain`).
         """
         length = self._wall_ft_new[:, wall, 1]
         touching = np.flatnonzero(length > 0.0)
