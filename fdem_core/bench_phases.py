@@ -94,7 +94,7 @@ def _narrow_phase(repeats, dt, position, velocity, mass, contact_nodes, node_tri
                   pair_force, pair_xi, pair_gap, pair_state, pair_energy, pair_dissipation,
                   pair_dashpot_force, wall_point, wall_normal, wall_velocity, wall_friction,
                   wall_ft_old, wall_ft_new, wall_node_force, wall_node_energy,
-                  wall_node_dissipation, wall_node_dashpot_force):
+                  wall_node_dissipation, wall_node_dashpot_force, wall_node_state):
     for _ in range(repeats):
         n_contact = contact_nodes.shape[0]
         for b in prange((n_contact + BLOCK - 1) // BLOCK):
@@ -111,7 +111,7 @@ def _narrow_phase(repeats, dt, position, velocity, mass, contact_nodes, node_tri
                            node_tributary, node_size, wall_point, wall_normal, wall_velocity,
                            wall_friction, normal_penalty, tangential_penalty, contact_damping,
                            wall_ft_old, wall_ft_new, wall_node_force, wall_node_energy,
-                           wall_node_dissipation, wall_node_dashpot_force)
+                           wall_node_dissipation, wall_node_dashpot_force, wall_node_state)
 
 
 @njit(parallel=True, cache=True)
@@ -196,7 +196,7 @@ def phase_times(sim, repeats: int = 20) -> dict:
         sim.wall_velocity, sim.wall_friction, sim._wall_ft_old.copy(),
         np.zeros_like(sim._wall_ft_new), np.zeros_like(sim._wall_node_force),
         np.zeros_like(sim._wall_node_energy), np.zeros_like(sim._wall_node_dissipation),
-        np.zeros_like(sim._wall_node_dashpot_force))
+        np.zeros_like(sim._wall_node_dashpot_force), sim._wall_node_state.copy())
 
     new_node = np.empty(capacity, dtype=np.int64)
     new_seg = np.empty(capacity, dtype=np.int64)

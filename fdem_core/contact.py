@@ -36,6 +36,11 @@ _DEPTH_SLACK = 1e-3
 # contact length of an ongoing contact (m), initial-penetration offset (m).
 PAIR_HISTORY_COLUMNS = 3
 
+# States of a contact node's wall contacts (``wall_node_state``, see _wall_contacts).
+WALL_IDLE = 0
+WALL_HOLDS = 1
+WALL_RELEASED = 2
+
 
 @njit(cache=True)
 def _point_segment_distance(px, py, ax, ay, bx, by):
@@ -548,7 +553,8 @@ def _segment_contacts(first, last, dt, position, velocity, mass, contact_nodes, 
 def _wall_contacts(first, last, dt, position, velocity, mass, contact_nodes, node_tributary,
                    node_size, wall_point, wall_normal, wall_velocity, wall_friction, normal_penalty,
                    tangential_penalty, damping_ratio, wall_ft_old, wall_ft_new, wall_node_force,
-                   wall_node_energy, wall_node_dissipation, wall_node_dashpot_force):
+                   wall_node_energy, wall_node_dissipation, wall_node_dashpot_force,
+                   wall_node_state):
     """Contact of contact nodes ``first <= i < last`` with every rigid wall (a half-plane).
 
     A wall is the line through ``wall_point[w]`` with unit normal ``wall_normal[w]`` pointing
@@ -557,9 +563,26 @@ def _wall_contacts(first, last, dt, position, velocity, mass, contact_nodes, nod
     (J/m) of this step; ``wall_ft_new[i, w]`` is the new history: the tangential force along
     ``t = (-n_y, n_x)`` (N/m) and the contact length of an ongoing contact (m, 0 when there is
     none, :func:`_contact_length`), read from ``wall_ft_old`` in the next step.
+
+    ``wall_node_state[i]`` (int8) lets most nodes skip all that: ``WALL_IDLE`` (0), nothing
+    held (every output, ``wall_ft_new`` and ``wall_ft_old`` of the node are zero), is left as
+    it is unless the node penetrates a wall; a node computed in this step is ``WALL_HOLDS`` (1)
+    when it has a non-zero output or history, else ``WALL_RELEASED`` (2), which the driver
+    still copies to ``wall_ft_old`` and which is idle from the next step on. Any node may be
+    set to 1 (a refresh does): it is then computed. Skipping leaves every result as it was.
     """
     for i in range(first, last):
         node = contact_nodes[i]
+        if wall_node_state[i] != WALL_HOLDS:
+            penetrates = False
+            for w in range(wall_point.shape[0]):
+                if ((position[node, 0] - wall_point[w, 0]) * wall_normal[w, 0]
+                        + (position[node, 1] - wall_point[w, 1]) * wall_normal[w, 1]) < 0.0:
+                    penetrates = True
+            if not penetrates:
+                wall_node_state[i] = WALL_IDLE
+                continue
+        holds = False
         h = node_size[node]
         normal_per_length = normal_penalty / h
         tangential_per_length = tangential_penalty / h
@@ -584,7 +607,9 @@ def _wall_contacts(first, last, dt, position, velocity, mass, contact_nodes, nod
                 if ft_history != 0.0:
                     kt = tangential_per_length * length
                     wall_node_dissipation[i, w, 0] = 0.5 * ft_history * ft_history / kt
+                    holds = True
                 continue
+            holds = True
             wall_ft_new[i, w, 1] = length
             kn = normal_per_length * length
             kt = tangential_per_length * length
@@ -610,6 +635,7 @@ def _wall_contacts(first, last, dt, position, velocity, mass, contact_nodes, nod
             wall_node_force[i, w, 0] = fn * nx + ft * tx
             wall_node_force[i, w, 1] = fn * ny + ft * ty
             wall_node_energy[i, w] = 0.5 * kn * gap * gap + 0.5 * ft * ft / kt
+        wall_node_state[i] = WALL_HOLDS if holds else WALL_RELEASED
 
 
 @njit(cache=True)

@@ -411,6 +411,8 @@ class Simulation:
         self._wall_node_energy = np.zeros((k, n_walls))
         self._wall_node_dissipation = np.zeros((k, n_walls, 2))
         self._wall_node_dashpot_force = np.zeros((k, n_walls))
+        # every node's wall contacts are computed in the next step (see contact._wall_contacts)
+        self._wall_node_state = np.ones(k, dtype=np.int8)
         if old_wall_ft is not None and old_wall_ft.shape[1] == n_walls:
             # Vectorised carry-over (a Python loop over the contact nodes cost most of a
             # refresh): each new contact node takes the rows of its old contact-node index.
@@ -523,6 +525,7 @@ class Simulation:
         self._wall_node_energy = np.zeros((k, len(self.wall_point)))
         self._wall_node_dissipation = np.zeros((k, len(self.wall_point), 2))
         self._wall_node_dashpot_force = np.zeros((k, len(self.wall_point)))
+        self._wall_node_state = np.ones(k, dtype=np.int8)
         return len(self.wall_point) - 1
 
     def set_wall_velocity(self, wall: int, velocity):
@@ -775,7 +778,8 @@ class Simulation:
                 self.wall_gain, self.wall_max_speed, self.wall_friction, self._wall_force,
                 self._wall_force_previous, self._wall_ft_old, self._wall_ft_new,
                 self._wall_node_force, self._wall_node_energy, self._wall_node_dissipation,
-                self._wall_node_dashpot_force, self._wall_work, self.local_damping,
+                self._wall_node_dashpot_force, self._wall_node_state, self._wall_work,
+                self.local_damping,
                 self._node_local_damping_energy,
                 self._work_accumulator)
             self.step += done if first_is_new else max(done - 1, 0)

@@ -23,8 +23,8 @@ from numba import njit, prange
 
 from .bulk import _quad_forces
 from .cohesive import _cie_forces
-from .contact import (_build_candidates, _dashpot_mid_step_works, _segment_contacts,
-                      _wall_contacts)
+from .contact import (WALL_IDLE, _build_candidates, _dashpot_mid_step_works,
+                      _segment_contacts, _wall_contacts)
 
 STATUS_DONE = 0
 STATUS_GROW_PAIRS = 1
@@ -113,7 +113,8 @@ def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild, first_is_n
              wall_point, wall_normal, wall_velocity, wall_displacement_step, wall_mode,
              wall_target_force, wall_gain, wall_max_speed, wall_friction,
              wall_force, wall_force_previous, wall_ft_old, wall_ft_new, wall_node_force,
-             wall_node_energy, wall_node_dissipation, wall_node_dashpot_force, wall_work,
+             wall_node_energy, wall_node_dissipation, wall_node_dashpot_force,
+             wall_node_state, wall_work,
              local_damping, node_local_damping_energy, work_accumulator):
     """Advance the model by up to ``n_steps`` steps; see the module docstring.
 
@@ -249,12 +250,14 @@ def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild, first_is_n
                            node_tributary, node_size, wall_point, wall_normal, wall_velocity,
                            wall_friction, normal_penalty, tangential_penalty, contact_damping,
                            wall_ft_old, wall_ft_new, wall_node_force, wall_node_energy,
-                           wall_node_dissipation, wall_node_dashpot_force)
+                           wall_node_dissipation, wall_node_dashpot_force, wall_node_state)
             for i in range(first, last):
                 node = contact_nodes[i]
                 for p in range(pair_start[i], pair_start[i + 1]):
                     node_contact_dissipation[node, 0] += pair_dissipation[p, 0]
                     node_contact_dissipation[node, 1] += pair_dissipation[p, 1]
+                if wall_node_state[i] == WALL_IDLE:
+                    continue  # its wall results are all zero (most nodes)
                 for w in range(n_walls):
                     node_contact_dissipation[node, 0] += wall_node_dissipation[i, w, 0]
                     node_contact_dissipation[node, 1] += wall_node_dissipation[i, w, 1]
@@ -280,6 +283,8 @@ def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild, first_is_n
         # Contact nodes are distinct, so each iteration owns its node's contact force; the
         # additions per node keep their order (pairs above, then walls in order).
         for i in prange(n_contact):
+            if wall_node_state[i] == WALL_IDLE:
+                continue  # history and forces zero, old and new
             node = contact_nodes[i]
             for w in range(n_walls):
                 wall_ft_old[i, w, 0] = wall_ft_new[i, w, 0]
@@ -288,6 +293,8 @@ def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild, first_is_n
                     contact_force[node, d] += wall_node_force[i, w, d]
         # The wall totals are sums over the nodes: serial, in node order.
         for i in range(n_contact):
+            if wall_node_state[i] == WALL_IDLE:
+                continue
             for w in range(n_walls):
                 for d in range(2):
                     wall_force[w, d] -= wall_node_force[i, w, d]

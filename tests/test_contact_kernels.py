@@ -49,9 +49,10 @@ def test_wall_contact_matches_reference():
     force = np.zeros((n, n_walls, 2))
     energy = np.zeros((n, n_walls))
     dissipation = np.zeros((n, n_walls, 2))
+    state = np.ones(n, dtype=np.int8)  # every node computed
     _wall_contacts(0, n, DT, position, velocity, mass, contact_nodes, tributary, size, point,
                    normal, wall_velocity, friction, KN, KT, ZETA, history, history_new,
-                   force, energy, dissipation, np.zeros((n, n_walls)))
+                   force, energy, dissipation, np.zeros((n, n_walls)), state)
     ft_new = history_new[:, :, 0]
     length = history_new[:, :, 1]
     touching = 0
@@ -79,6 +80,54 @@ def test_wall_contact_matches_reference():
             np.testing.assert_allclose(dissipation[i, w], [fr, dmp], rtol=1e-9, atol=1e-18)
     assert 10 < touching < n * n_walls
     assert 0 < np.sum((held > 0) & (length > 0)) < touching  # both kinds of length were used
+
+
+def test_wall_contact_state_skips_only_nodes_with_nothing_to_compute():
+    """Nodes that hold nothing and penetrate no wall are skipped: every result is the same,
+    bit for bit, as when every node is computed in every step (and the driver's copy of the
+    history skips the idle nodes too)."""
+    rng = np.random.default_rng(8)
+    n, n_walls, steps = 40, 2, 60
+    normal = np.array([[0.0, 1.0], [1.0, 0.0]])
+    point = np.zeros((n_walls, 2))
+    # nodes swinging in and out of contact with the walls (y = 0, x = 0), some far off
+    start = rng.uniform(-2e-5, 4e-4, (n, 2))
+    phase = rng.uniform(0, 2 * np.pi, (n, 2))
+    drift = 6e-5 * np.sin(0.4 * np.arange(steps)[:, None, None] + phase)
+    velocity = rng.normal(0, 0.1, (n, 2))
+    mass = rng.uniform(1e-4, 1e-3, n)
+    tributary = rng.uniform(5e-4, 2e-3, n)
+    size = rng.uniform(1e-3, 2e-3, n)
+    friction = np.array([0.3, 0.6])
+    contact_nodes = np.arange(n, dtype=np.int64)
+    runs = {}
+    for variant in ("every node", "with states"):
+        old = np.zeros((n, n_walls, 2))
+        new = np.zeros((n, n_walls, 2))
+        outputs = (np.zeros((n, n_walls, 2)), np.zeros((n, n_walls)), np.zeros((n, n_walls, 2)),
+                   np.zeros((n, n_walls)))
+        state = np.ones(n, dtype=np.int8)
+        records, idle = [], 0
+        for k in range(steps):
+            if variant == "every node":
+                state[:] = 1
+            _wall_contacts(0, n, DT, start + drift[k], velocity, mass, contact_nodes,
+                           tributary, size, point, normal, np.zeros((n_walls, 2)), friction,
+                           KN, KT, ZETA, old, new, *outputs, state)
+            idle += int(np.count_nonzero(state == 0))
+            records.append([a.copy() for a in (new, *outputs)])
+            # the driver copies the history of the nodes not idle (before states: every node)
+            moved = state != 0 if variant == "with states" else slice(None)
+            old[moved] = new[moved]
+        runs[variant] = (records, idle)
+    (every, _), (carried, idle) = runs["every node"], runs["with states"]
+    touching = sum(int(np.count_nonzero(r[0][:, :, 1] > 0)) for r in every)
+    released = sum(int(np.count_nonzero((r[0][:, :, 1] == 0) & (r[3][:, :, 0] > 0)))
+                   for r in every)
+    assert touching > 50 and released > 5 and idle > steps * n // 2  # all three happen
+    for a, b in zip(every, carried, strict=True):
+        for x, y in zip(a, b, strict=True):
+            np.testing.assert_array_equal(x, y)
 
 
 def test_segment_contact_matches_reference():
