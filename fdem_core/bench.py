@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import copy
 import json
+import math
 import os
 import platform
 import subprocess
@@ -47,6 +48,10 @@ CASES = ("unbreakable", "breakable", "biaxial")
 DEFAULT_SIZES = (1_000, 10_000, 100_000)
 #: Bulk element-steps timed per case and thread count: a few seconds at about 1e6 per second.
 DEFAULT_ELEMENT_STEPS = 4_000_000
+#: Shortest timed run (s, one thread): a cheap case gets more steps than ``element_steps``
+#: gives, since the speed of a shared machine changes over seconds (runs of 0.4 s were seen
+#: 40 % apart).
+DEFAULT_MIN_SECONDS = 2.0
 
 # Initial velocity gradient of the contact-free cases (1/s): expansion (so the discs drift
 # apart) plus shear; strains stay elastic and far below the CIE strength over the timed steps.
@@ -214,7 +219,7 @@ def _steps_for(n_quads: int, element_steps: float, min_steps: int = 10) -> int:
 
 
 def time_case(case: str, n_quads: int, threads=(1, 2), element_steps=DEFAULT_ELEMENT_STEPS,
-              steps: int | None = None, chunks: int = 5) -> dict:
+              steps: int | None = None, chunks: int = 5, min_seconds: float = 0.0) -> dict:
     """Time one case on each thread count; the runs start from one state and do the same work.
 
     Parameters
@@ -232,6 +237,10 @@ def time_case(case: str, n_quads: int, threads=(1, 2), element_steps=DEFAULT_ELE
     chunks : int
         The timed steps are run in this many chunks, the thread counts taking turns chunk by
         chunk (same background load for each count on a shared machine).
+    min_seconds : float
+        Unless ``steps`` is given, the timed steps are raised so that a run on the first thread
+        count takes about this long (s), from the time of a probe after the warm-up (its steps
+        are warm-up too, ``probe_steps``); 0 keeps ``element_steps``.
 
     Returns
     -------
@@ -248,9 +257,23 @@ def time_case(case: str, n_quads: int, threads=(1, 2), element_steps=DEFAULT_ELE
     sim, extra = build_case(case, n_quads)
     warmup = _BIAXIAL_WARMUP if case == "biaxial" else _FREE_WARMUP
     sim.run(warmup)
-    steps = int(steps) if steps is not None else _steps_for(sim.mesh.n_elements, element_steps)
     saved = numba.get_num_threads()
     counts = [max(1, min(int(count), numba.config.NUMBA_NUM_THREADS)) for count in threads]
+    probe_steps = 0
+    if steps is not None:
+        steps = int(steps)
+    else:
+        steps = _steps_for(sim.mesh.n_elements, element_steps)
+        if min_seconds > 0.0:
+            probe_steps = max(2, steps // 10)
+            numba.set_num_threads(counts[0])
+            try:
+                start = time.perf_counter()
+                sim.run(probe_steps)
+                per_step = (time.perf_counter() - start) / probe_steps
+            finally:
+                numba.set_num_threads(saved)
+            steps = max(steps, int(math.ceil(min_seconds / max(per_step, 1e-9))))
     sims = [copy.deepcopy(sim) for _ in counts]
     counters = [_RefreshCounter(run_sim) for run_sim in sims]
     broken_before = int(sim.cie_failed.sum())
@@ -298,7 +321,8 @@ def time_case(case: str, n_quads: int, threads=(1, 2), element_steps=DEFAULT_ELE
     nbytes = model_bytes(sim)
     result = {
         "case": case, "n_quads": sim.mesh.n_elements, "n_cie": sim.mesh.n_cie,
-        "n_nodes": sim.mesh.n_nodes, "steps": steps, "warmup": warmup, "dt": sim.dt,
+        "n_nodes": sim.mesh.n_nodes, "steps": steps, "warmup": warmup,
+        "probe_steps": probe_steps, "dt": sim.dt,
         "setup_seconds": extra["setup_seconds"], "bytes": nbytes,
         "bytes_per_element": nbytes / sim.mesh.n_elements, "runs": runs,
         "bit_identical": all(np.array_equal(finals[0], f) for f in finals[1:]),
@@ -388,8 +412,8 @@ def akantu_comparison(n_quads: int, ours: dict | None = None,
         material.youngs_modulus, material.poisson_ratio, 1.5e-3, cohesive.penalty_factor)[0])
     delta_0 = cohesive.tensile_strength / kn0
     aka = run_akantu(mesh.reference_position, mesh.element_nodes, extra["velocity_gradient"],
-                     extra["centre"], sim.dt, ours["steps"], ours["warmup"], material, cohesive,
-                     delta_0)
+                     extra["centre"], sim.dt, ours["steps"],
+                     ours["warmup"] + ours.get("probe_steps", 0), material, cohesive, delta_0)
     return {
         "available": True, "version": version, "n_quads": ours["n_quads"],
         "steps": ours["steps"], "dt": sim.dt,
@@ -475,7 +499,7 @@ def profile_biaxial(n_quads: int, threads=(1, 2), steps: int = 100) -> dict:
 
 def run_benchmark(sizes=DEFAULT_SIZES, cases=CASES, threads=(1, 2),
                   element_steps=DEFAULT_ELEMENT_STEPS, akantu: bool = True,
-                  profile: bool = True, printer=print) -> dict:
+                  profile: bool = True, printer=print, min_seconds: float = 0.0) -> dict:
     """Run the whole benchmark and print each figure as it is measured.
 
     Returns
@@ -505,10 +529,12 @@ def run_benchmark(sizes=DEFAULT_SIZES, cases=CASES, threads=(1, 2),
             f"a fresh process (cache in {comp['cache_dir']}); not counted in any step time")
     results = {"machine": info, "compile": comp, "cases": [], "akantu": [], "profile": None,
                "settings": {"sizes": list(sizes), "cases": list(cases),
-                            "threads": list(threads), "element_steps": element_steps}}
+                            "threads": list(threads), "element_steps": element_steps,
+                            "min_seconds": min_seconds}}
     for case in cases:
         for size in sizes:
-            res = time_case(case, size, threads=threads, element_steps=element_steps)
+            res = time_case(case, size, threads=threads, element_steps=element_steps,
+                            min_seconds=min_seconds)
             results["cases"].append(res)
             for run in res["runs"]:
                 printer(f"{case:11s} {res['n_quads']:7d} quads {res['n_cie']:7d} CIEs "
@@ -731,7 +757,11 @@ def write_report(path: str, results: dict, command: str) -> None:
                 f"{run['contacts']} | {run['cies_damaging']} | {run['broken_cie_during']} | "
                 f"{run['refreshes']} | "
                 f"{res['bytes_per_element']:.0f} | {res['bit_identical']} |")
-    lines += ["", "element-steps/s: bulk quads x steps / wall time over all timed steps (the "
+    min_seconds = results["settings"].get("min_seconds", 0.0)
+    lines += ["", f"steps: {results['settings']['element_steps']:.3g} element-steps / quads, "
+              f"raised where a run on one thread would take less than {min_seconds:g} s "
+              "(timed on a probe after the warm-up). "
+              "element-steps/s: bulk quads x steps / wall time over all timed steps (the "
               "figure the targets are judged on); best chunk: the same over the fastest of the "
               "chunks in which the thread counts took turns, the least disturbed by other "
               "work on the machine; per CPU-s: over the CPU time of the process (all threads), "
@@ -879,10 +909,12 @@ def benchmark_breakable_packing(n_quads: int = 10_000, steps: int = 2000, warmup
 
 
 def main(sizes=DEFAULT_SIZES, cases=CASES, threads=(1, 2), element_steps=DEFAULT_ELEMENT_STEPS,
-         akantu=True, profile=True, report=None, command="python -m fdem_core bench") -> dict:
+         akantu=True, profile=True, report=None, command="python -m fdem_core bench",
+         min_seconds=DEFAULT_MIN_SECONDS) -> dict:
     """Run the benchmark, print it, and write the report if asked; returns the figures."""
     results = run_benchmark(sizes=sizes, cases=cases, threads=threads,
-                            element_steps=element_steps, akantu=akantu, profile=profile)
+                            element_steps=element_steps, akantu=akantu, profile=profile,
+                            min_seconds=min_seconds)
     if report:
         write_report(report, results, command)
         print(f"wrote {report}")

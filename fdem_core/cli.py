@@ -33,15 +33,21 @@ def _demo(args) -> int:
 
 
 def _bench(args) -> int:
-    from .bench import CASES, DEFAULT_ELEMENT_STEPS, DEFAULT_SIZES
+    from .bench import CASES, DEFAULT_ELEMENT_STEPS, DEFAULT_MIN_SECONDS, DEFAULT_SIZES
     from .bench import main as bench_main
 
     sizes = args.sizes or ([400] if args.quick else list(DEFAULT_SIZES))
     element_steps = args.element_steps or (2e5 if args.quick else DEFAULT_ELEMENT_STEPS)
+    min_seconds = args.min_seconds
+    if min_seconds is None:
+        min_seconds = 0.0 if args.quick else DEFAULT_MIN_SECONDS
+    if min_seconds < 0:
+        raise ValueError(f"--min-seconds must be >= 0, got {min_seconds}")
     results = bench_main(sizes=sizes, cases=args.cases or list(CASES), threads=args.threads,
                          element_steps=element_steps, akantu=not args.no_akantu,
                          profile=not args.no_profile, report=args.report,
-                         command=" ".join(["python -m fdem_core"] + sys.argv[1:]))
+                         command=" ".join(["python -m fdem_core"] + sys.argv[1:]),
+                         min_seconds=min_seconds)
     if args.out:
         write_text_atomically(args.out, json.dumps(results, indent=1, default=str))
     return 0
@@ -162,6 +168,9 @@ def _parser() -> argparse.ArgumentParser:
     bench.add_argument("--element-steps", type=float, metavar="N", help="bulk element-steps "
                        "per timed run, steps = N / quads (default 4e6: a few seconds; "
                        "--quick: 2e5)")
+    bench.add_argument("--min-seconds", type=float, metavar="S", help="shortest timed run on "
+                       "one thread: cheap cases get more steps than --element-steps gives "
+                       "(default 2; --quick: 0, off)")
     bench.add_argument("--quick", action="store_true", help="smallest size and few steps: a "
                        "check that everything runs, not a measurement")
     bench.add_argument("--no-akantu", action="store_true", help="skip the Akantu comparison")

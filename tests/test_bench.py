@@ -142,3 +142,28 @@ def test_cli_quick_writes_report(tmp_path, capsys):
     out = capsys.readouterr().out
     assert "unbreakable" in out and "bulk element-steps/s" in out
     assert "Akantu" in report.read_text()
+
+
+def test_min_seconds_lengthens_only_the_runs_that_would_be_too_short():
+    from fdem_core.bench import time_case
+
+    plain = time_case("unbreakable", QUICK_SIZE, threads=(1,), element_steps=1e4)
+    assert plain["probe_steps"] == 0
+    assert plain["steps"] == round(1e4 / plain["n_quads"])
+    assert plain["runs"][0]["seconds"] < 0.2  # a run too short to time on a shared machine
+    longer = time_case("unbreakable", QUICK_SIZE, threads=(1,), element_steps=1e4,
+                       min_seconds=0.5)
+    assert longer["probe_steps"] > 0
+    assert longer["steps"] > 5 * plain["steps"]
+    # about min_seconds (the probe's speed is the run's, give or take the machine's noise)
+    assert longer["runs"][0]["seconds"] > 0.1
+    # a run already longer than min_seconds is left as element_steps sets it
+    same = time_case("unbreakable", QUICK_SIZE, threads=(1,), element_steps=1e4,
+                     min_seconds=1e-6)
+    assert same["steps"] == plain["steps"] and same["probe_steps"] > 0
+
+
+def test_cli_refuses_a_negative_min_seconds(capsys):
+    assert cli_main(["bench", "--quick", "--cases", "unbreakable", "--threads", "1",
+                     "--no-akantu", "--no-profile", "--min-seconds", "-1"]) != 0
+    assert "--min-seconds" in capsys.readouterr().err
