@@ -48,9 +48,9 @@ CASES = ("unbreakable", "breakable", "biaxial")
 DEFAULT_SIZES = (1_000, 10_000, 100_000)
 #: Bulk element-steps timed per case and thread count: a few seconds at about 1e6 per second.
 DEFAULT_ELEMENT_STEPS = 4_000_000
-#: Shortest timed run (s, one thread): a cheap case gets more steps than ``element_steps``
-#: gives, since the speed of a shared machine changes over seconds (runs of 0.4 s were seen
-#: 40 % apart).
+#: Shortest timed run (s, on the fewest threads): a cheap case gets more steps than
+#: ``element_steps`` gives, since the speed of a shared machine changes over seconds (runs of
+#: 0.4 s were seen 40 % apart).
 DEFAULT_MIN_SECONDS = 2.0
 
 # Initial velocity gradient of the contact-free cases (1/s): expansion (so the discs drift
@@ -238,9 +238,9 @@ def time_case(case: str, n_quads: int, threads=(1, 2), element_steps=DEFAULT_ELE
         The timed steps are run in this many chunks, the thread counts taking turns chunk by
         chunk (same background load for each count on a shared machine).
     min_seconds : float
-        Unless ``steps`` is given, the timed steps are raised so that a run on the first thread
-        count takes about this long (s), from the time of a probe after the warm-up (its steps
-        are warm-up too, ``probe_steps``); 0 keeps ``element_steps``.
+        Unless ``steps`` is given, the timed steps are raised so that a run on the fewest
+        threads takes about this long (s), from the time of a probe after the warm-up (its
+        steps are warm-up too, ``probe_steps``); 0 keeps ``element_steps``.
 
     Returns
     -------
@@ -266,7 +266,7 @@ def time_case(case: str, n_quads: int, threads=(1, 2), element_steps=DEFAULT_ELE
         steps = _steps_for(sim.mesh.n_elements, element_steps)
         if min_seconds > 0.0:
             probe_steps = max(2, steps // 10)
-            numba.set_num_threads(counts[0])
+            numba.set_num_threads(min(counts))
             try:
                 start = time.perf_counter()
                 sim.run(probe_steps)

@@ -169,8 +169,8 @@ def _parser() -> argparse.ArgumentParser:
                        "per timed run, steps = N / quads (default 4e6: a few seconds; "
                        "--quick: 2e5)")
     bench.add_argument("--min-seconds", type=float, metavar="S", help="shortest timed run on "
-                       "one thread: cheap cases get more steps than --element-steps gives "
-                       "(default 2; --quick: 0, off)")
+                       "the fewest threads (s): cheap cases get more steps than --element-steps "
+                       "gives (default 2; --quick: 0, off)")
     bench.add_argument("--quick", action="store_true", help="smallest size and few steps: a "
                        "check that everything runs, not a measurement")
     bench.add_argument("--no-akantu", action="store_true", help="skip the Akantu comparison")
