@@ -758,8 +758,10 @@ def write_report(path: str, results: dict, command: str) -> None:
                 f"{run['refreshes']} | "
                 f"{res['bytes_per_element']:.0f} | {res['bit_identical']} |")
     min_seconds = results["settings"].get("min_seconds", 0.0)
+    fewest = min(results["settings"]["threads"])
     lines += ["", f"steps: {results['settings']['element_steps']:.3g} element-steps / quads, "
-              f"raised where a run on one thread would take less than {min_seconds:g} s "
+              f"raised where a run on {fewest} thread(s) (the fewest) would take less than "
+              f"{min_seconds:g} s "
               "(timed on a probe after the warm-up). "
               "element-steps/s: bulk quads x steps / wall time over all timed steps (the "
               "figure the targets are judged on); best chunk: the same over the fastest of the "
