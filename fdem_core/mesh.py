@@ -31,9 +31,11 @@ class Mesh:
     element_body : ndarray of int64, shape (n_elements,)
         Body (particle) id of each element, ``0 .. n_bodies-1``.
     cie_nodes : ndarray of int64, shape (n_cie, 4)
-        CIE corners ``(a0, a1, b1, b0)``; empty for an unbreakable mesh.
+        CIE corners ``(a0, a1, b1, b0)``; empty for an unbreakable mesh. CIEs made by
+        :func:`insert_cohesive_elements` are numbered in the order of face A's edge id.
     cie_elements : ndarray of int64, shape (n_cie, 2)
-        Elements A and B on either side of each CIE.
+        Elements A and B on either side of each CIE (A the lower-numbered one when made by
+        :func:`insert_cohesive_elements`).
     cie_edges : ndarray of int64, shape (n_cie, 2)
         Edge ids (``4 * element + local edge``) of faces A and B of each CIE.
     node_origin : ndarray of int64, shape (n_nodes,)
@@ -193,8 +195,16 @@ def insert_cohesive_elements(mesh: Mesh) -> Mesh:
     if np.any(same_as_next[1:] & same_as_next[:-1]):
         raise ValueError("an edge is shared by more than two elements (non-manifold mesh)")
     first = np.flatnonzero(same_as_next)
+    # The stable sort puts the lower edge id first, so side A is the lower-numbered element.
     edge_a = order[first]
     edge_b = order[first + 1]
+    # CIEs numbered in the order of side A's edge (element, then corner), which is the node
+    # order: the CIE kernel then reads the nodes, and the per-node gather the CIE forces, in
+    # a forward sweep the hardware prefetches. In the order of the original node ids, both
+    # jumped about inside each body, and a breakable step on 1e5 quads took 1.25x as long.
+    by_edge = np.argsort(edge_a, kind="stable")
+    edge_a = edge_a[by_edge]
+    edge_b = edge_b[by_edge]
     # Edge ids are 4 * e + k, so the new nodes of an edge follow from the id alone.
     elem_a, corner_a = edge_a // 4, edge_a % 4
     elem_b, corner_b = edge_b // 4, edge_b % 4

@@ -252,6 +252,17 @@ def test_insert_cohesive_elements_topology_and_geometry():
     assert mesh.n_cie == 0 and mesh.n_nodes == len(ref)
 
 
+def test_cies_are_numbered_in_node_order():
+    """Side A is the lower-numbered element and the CIEs follow side A's edge ids, so the CIE
+    kernel and the per-node gather sweep memory forwards (the order is part of the speed)."""
+    breakable = insert_cohesive_elements(three_body_mesh())
+    elements = breakable.cie_elements
+    assert np.all(elements[:, 0] < elements[:, 1])
+    assert np.all(np.diff(breakable.cie_edges[:, 0]) > 0)
+    # The first corner of each CIE is side A's edge start: nodes ascend with the CIE number.
+    assert np.all(np.diff(breakable.cie_nodes[:, 0]) > 0)
+
+
 def test_insert_refuses_breakable_and_bad_meshes():
     nodes, quads = mesh_rectangle(1.0, 1.0, 2, 2)
     breakable = insert_cohesive_elements(make_mesh(nodes, quads))
