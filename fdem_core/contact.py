@@ -400,11 +400,12 @@ def _segment_contacts(first, last, dt, position, velocity, mass, contact_nodes, 
         stop = pair_start[i + 1]
         if start == stop:
             continue  # no candidate segment: nothing to write (most contact nodes, most steps)
-        normal_x, normal_y = _node_normal(i, position, node_seg_ptr, node_seg, seg_nodes)
         node = contact_nodes[i]
         xs = position[node, 0]
         ys = position[node, 1]
         # Pass 1: geometry of every candidate.
+        any_penetrating = False
+        any_history = False
         for p in range(start, stop):
             s = pair_seg[p]
             a = seg_nodes[s, 0]
@@ -438,6 +439,8 @@ def _segment_contacts(first, last, dt, position, velocity, mass, contact_nodes, 
                             penetrating = True
                             break
             pair_state[p] = 1 if penetrating else 0
+            any_penetrating = any_penetrating or penetrating
+            any_history = any_history or pair_ft_old[p, 0] != 0.0
         # Pass 2: one active pair per group; tangential history moves with the group.
         for p in range(start, stop):
             pair_ft_new[p, 0] = 0.0
@@ -449,6 +452,14 @@ def _segment_contacts(first, last, dt, position, velocity, mass, contact_nodes, 
             pair_dissipation[p, 0] = 0.0
             pair_dissipation[p, 1] = 0.0
             pair_dashpot_force[p] = 0.0
+        if not (any_penetrating or any_history):
+            # Near a surface but in contact with none, and no tangential force to release:
+            # every result is the zero just written (most candidate nodes, most steps).
+            continue
+        normal_x = 0.0
+        normal_y = 0.0
+        if any_penetrating:
+            normal_x, normal_y = _node_normal(i, position, node_seg_ptr, node_seg, seg_nodes)
         for p in range(start, stop):
             s = pair_seg[p]
             group = _master_group(s, node_body[node], seg_body, seg_element)

@@ -360,6 +360,46 @@ def _square_history(slave, history_row):
     return state, energy, new
 
 
+def test_a_node_near_but_outside_a_surface_writes_zeros_or_releases_its_history():
+    """A candidate node outside the master (most candidates, most steps) gets zero forces,
+    energies and history over whatever the outputs held; a tangential force it still held is
+    released as friction dissipation, ``ft^2 / (2 kt)``, on its group's first pair."""
+    h = 1e-3
+    kt = 0.5 * KT / h * 1e-3
+    outside = np.array([0.5 * h, h + 2e-5])  # 20 um above the top face, facing it
+    for history_row, released in ((None, 0.0), ((2, [0.0, 1e-3, 0.0]), 0.0),
+                                  ((2, [3.0, 1e-3, 0.0]), 0.5 * 3.0 ** 2 / kt)):
+        history = np.zeros((4, 3))
+        if history_row is not None:
+            history[history_row[0]] = history_row[1]
+        out = dict(new=np.full((4, 3), np.nan), force=np.full((4, 2), np.nan),
+                   xi=np.zeros(4), gap=np.zeros(4), state=np.full(4, 7, dtype=np.int8),
+                   energy=np.full(4, np.nan), dissipation=np.full((4, 2), np.nan),
+                   dashpot=np.full(4, np.nan))
+        _segment_contacts(
+            0, 1, DT, np.vstack([np.array([[0, 0], [1, 0], [1, 1], [0, 1]], float) * h,
+                                 outside, outside - [h, 0.0], outside + [h, 0.0]]),
+            np.zeros((7, 2)), np.full(7, 1e-3), np.array([4], dtype=np.int64), np.full(7, h),
+            np.full(7, h), np.array([0, 0, 0, 0, 1, 1, 1], dtype=np.int64),
+            np.array([0, 2], dtype=np.int64), np.array([4, 5], dtype=np.int64),
+            np.array([0, 4], dtype=np.int64), np.arange(4, dtype=np.int64),
+            np.array([[0, 1], [1, 2], [2, 3], [3, 0], [5, 4], [4, 6]], dtype=np.int64),
+            np.array([0, 0, 0, 0, 1, 1], dtype=np.int64),
+            np.array([[0, 1, 2, 3], [4, 4, 4, 4]], dtype=np.int64),
+            np.array([0, 0, 0, 0, 1, 1], dtype=np.int64), np.full(6, h),
+            np.zeros(7, dtype=np.int64), np.zeros(0, dtype=np.int64), KN, KT, MU, ZETA,
+            history, out["new"], out["force"], out["xi"], out["gap"], out["state"],
+            out["energy"], out["dissipation"], out["dashpot"])
+        assert out["gap"][2] == pytest.approx(2e-5, rel=1e-9)  # the geometry was computed
+        assert out["state"].tolist() == [0, 0, 0, 0]
+        for name in ("new", "force", "energy", "dashpot"):
+            np.testing.assert_array_equal(out[name], 0.0)
+        np.testing.assert_array_equal(out["dissipation"][:, 1], 0.0)
+        # the group (body 0) starts at pair 0: the release is booked there
+        assert out["dissipation"][0, 0] == pytest.approx(released, rel=1e-12)
+        np.testing.assert_array_equal(out["dissipation"][1:, 0], 0.0)
+
+
 def test_a_node_entering_beside_a_corner_takes_the_face_it_crossed():
     """A slave node whose own surface faces the master's top face slides in through the right
     face, 0.15 mm below the top face's line (as a node of one Voronoi grain slides under the
