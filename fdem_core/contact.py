@@ -654,7 +654,7 @@ def _dashpot_mid_step_works(first, last, dt, position, velocity, velocity_previo
                            contact_nodes, pair_start, pair_seg, seg_nodes, pair_xi, pair_state,
                            pair_dashpot_force, pair_dissipation, wall_normal, wall_velocity,
                            wall_displacement_step, wall_node_dashpot_force,
-                           wall_node_dissipation, node_contact_dissipation):
+                           wall_node_dissipation, wall_node_state, node_contact_dissipation):
     """Complete the dashpot dissipation of the contacts of contact nodes ``first`` to
     ``last - 1`` for this step (J/m).
 
@@ -668,7 +668,8 @@ def _dashpot_mid_step_works(first, last, dt, position, velocity, velocity_previo
     alone, a consolidation of 16 breakable grains overstated the dashpot dissipation by 30 J/m
     against 140 J/m of work. Writes ``pair_dissipation[:, 1]`` and ``wall_node_dissipation[i,
     :, 1]`` for the contact nodes ``first <= i < last`` and adds each node's sum to
-    ``node_contact_dissipation[contact_nodes[i], 1]``. A zero step (``dt = 0``,
+    ``node_contact_dissipation[contact_nodes[i], 1]``. Nodes whose ``wall_node_state`` is
+    ``WALL_IDLE`` have no wall dashpot forces to complete. A zero step (``dt = 0``,
     ``Simulation.evaluate``) does no work and changes nothing.
     """
     if dt == 0.0:
@@ -699,7 +700,7 @@ def _dashpot_mid_step_works(first, last, dt, position, velocity, velocity_previo
             work = -force * dt * 0.5 * change
             pair_dissipation[p, 1] += work
             added += work
-        for w in range(wall_normal.shape[0]):
+        for w in range(wall_normal.shape[0] if wall_node_state[i] != WALL_IDLE else 0):
             force = wall_node_dashpot_force[i, w]
             if force == 0.0:
                 continue
@@ -711,5 +712,6 @@ def _dashpot_mid_step_works(first, last, dt, position, velocity, velocity_previo
             work = -force * dt * 0.5 * change
             wall_node_dissipation[i, w, 1] += work
             added += work
-        node_contact_dissipation[node, 1] += added
+        if added != 0.0:  # (most contact nodes have no dashpot at work)
+            node_contact_dissipation[node, 1] += added
 

@@ -368,6 +368,8 @@ class Simulation:
         self.node_tributary = segment_tributary_lengths(self.mesh.reference_position,
                                                         self.seg_nodes, self.seg_active, n)
         self._contact_nodes = np.flatnonzero(self.node_tributary > 0).astype(np.int64)
+        # The driver clears the contact forces of contact nodes only (no other node gets any).
+        self._contact_force[self.node_tributary <= 0] = 0.0
         k = len(self._contact_nodes)
         # Active segments of each contact node (CSR), for the node's outward normal.
         index = np.full(n, -1, dtype=np.int64)

@@ -232,13 +232,15 @@ def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild, first_is_n
             last = min(first + BLOCK, n_nodes)
             _gathered_forces(first, last, node_elem_ptr, node_elem_entry, node_cie_ptr,
                              node_cie_entry, element_force, cie_force, internal_force)
-            for i in range(first, last):
-                contact_force[i, 0] = 0.0
-                contact_force[i, 1] = 0.0
-        # 4. Contact forces.
+        # 4. Contact forces. Every contact force acts on a contact node (slaves, the ends of
+        # active segments, wall contacts), so only those entries are cleared; the others stay
+        # zero (Simulation._refresh_contact_surfaces zeroes the nodes it takes off the list).
         for b in prange((n_contact + BLOCK - 1) // BLOCK):
             first = b * BLOCK
             last = min(first + BLOCK, n_contact)
+            for i in range(first, last):
+                contact_force[contact_nodes[i], 0] = 0.0
+                contact_force[contact_nodes[i], 1] = 0.0
             _segment_contacts(first, last, dt, position, velocity, mass, contact_nodes,
                               node_tributary, node_size, node_body, node_seg_ptr, node_seg,
                               pair_start, pair_seg, seg_nodes, seg_element, element_nodes,
@@ -372,7 +374,7 @@ def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild, first_is_n
                                     pair_state, pair_dashpot_force, pair_dissipation,
                                     wall_normal, wall_velocity, wall_displacement_step,
                                     wall_node_dashpot_force, wall_node_dissipation,
-                                    node_contact_dissipation)
+                                    wall_node_state, node_contact_dissipation)
         # Health and topology.
         finite = True
         for w in range(n_walls):

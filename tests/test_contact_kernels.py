@@ -3,7 +3,8 @@
 import numpy as np
 import pytest
 
-from fdem_core.contact import _dashpot_mid_step_works, _segment_contacts, _wall_contacts
+from fdem_core.contact import (WALL_HOLDS, _dashpot_mid_step_works, _segment_contacts,
+                               _wall_contacts)
 
 KN, KT = 2e10, 1e10  # alpha E (Pa)
 MU, ZETA, DT = 0.4, 0.2, 1e-7
@@ -456,7 +457,7 @@ def test_dashpot_work_is_completed_at_the_mean_velocity():
         np.array([0, 1], dtype=np.int64), np.array([0], dtype=np.int64), seg_nodes,
         np.array([xi]), np.array([1], dtype=np.int8), np.array([force]), dissipation,
         wall_normal, wall_after, wall_before * DT, np.array([[2 * force]]), wall_dissipation,
-        node_dissipation)
+        np.array([WALL_HOLDS], dtype=np.int8), node_dissipation)
     added = node_dissipation[2, 1] - 0.125
 
     def rate(v):

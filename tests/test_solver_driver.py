@@ -81,3 +81,41 @@ def test_ledger_and_contacts_read_the_same_across_a_contact_surface_refresh():
             assert abs(ledger["energy_balance_error"]) < 0.02 * ledger["external_work"]
         previous = ledger
     assert failures == 3
+
+
+def _assert_contact_forces_are_this_steps(sim):
+    off_surface = sim.node_tributary <= 0
+    assert off_surface.sum() > 0
+    np.testing.assert_array_equal(sim._contact_force[off_surface], 0.0)
+    # pair forces act and react, walls take minus what they give: a stale entry breaks it
+    total = sim._contact_force.sum(axis=0)
+    walls = sim._wall_force.sum(axis=0) if len(sim._wall_force) else np.zeros(2)
+    scale = np.abs(sim._contact_force).max()
+    assert scale > 0
+    np.testing.assert_allclose(total, -walls, rtol=0, atol=1e-9 * scale)
+
+
+def test_contact_forces_act_on_contact_nodes_and_balance():
+    """Each step's contact forces are the step's own: the driver clears only the contact
+    nodes' entries, the only ones a contact writes. Two discs pressed together, and a crushed
+    disc on its platens after CIE failures (contact surfaces refreshed)."""
+    nodes, quads = fc.mesh_disc(0.01, 0.01 / 8)
+    mesh = fc.combine_meshes([(nodes, quads), (nodes + [0.0102, 0.002], quads)])
+    discs = fc.Simulation(mesh)
+    right = mesh.node_body() == 1
+    discs.velocity[~right, 0] = 2.0
+    discs.velocity[right, 0] = -2.0
+    discs.run(1100)  # mid-collision (they touch from about step 1000 to 1200)
+    assert len(discs.contacts()["body_b"]) > 0
+    _assert_contact_forces_are_this_steps(discs)
+    nodes, quads = fc.mesh_disc(0.015, 0.015 / 8)
+    crushed = fc.Simulation(fc.insert_cohesive_elements(fc.make_mesh(nodes, quads)))
+    y = crushed.mesh.reference_position[:, 1]
+    crushed.add_wall((0.0, y.max()), (0.0, -1.0), velocity=(0.0, -0.5), friction=0.5)
+    crushed.add_wall((0.0, y.min()), (0.0, 1.0), friction=0.5)
+    crushed.run(1000)
+    while not crushed.cie_failed.any() and crushed.step < 8000:
+        crushed.run(20)
+    crushed.run(20)  # on the platens, after the refresh of the contact surfaces
+    assert crushed.cie_failed.any() and (crushed.contacts()["body_b"] < 0).sum() >= 2
+    _assert_contact_forces_are_this_steps(crushed)
