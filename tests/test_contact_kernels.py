@@ -332,6 +332,25 @@ def test_a_node_found_deep_inside_starts_from_an_offset():
     assert energy.sum() == pytest.approx(0.5 * kn * 0.5e-6 ** 2, rel=1e-6)
 
 
+def _square_kernel(position, history, out, friction=0.0, damping=0.0):
+    """Segment kernel for slave node 4 (its surface: segments 4 and 5, to nodes 5 and 6)
+    against the four faces of the unit-mm square of nodes 0-3, at rest; fills ``out``."""
+    h = 1e-3
+    _segment_contacts(0, 1, DT, position, np.zeros((7, 2)), np.full(7, 1e-3),
+                     np.array([4], dtype=np.int64), np.full(7, h), np.full(7, h),
+                     np.array([0, 0, 0, 0, 1, 1, 1], dtype=np.int64),
+                     np.array([0, 2], dtype=np.int64), np.array([4, 5], dtype=np.int64),
+                     np.array([0, 4], dtype=np.int64), np.arange(4, dtype=np.int64),
+                     np.array([[0, 1], [1, 2], [2, 3], [3, 0], [5, 4], [4, 6]], dtype=np.int64),
+                     np.array([0, 0, 0, 0, 1, 1], dtype=np.int64),
+                     np.array([[0, 1, 2, 3], [4, 4, 4, 4]], dtype=np.int64),
+                     np.array([0, 0, 0, 0, 1, 1], dtype=np.int64), np.full(6, h),
+                     np.zeros(7, dtype=np.int64), np.zeros(0, dtype=np.int64), KN, KT,
+                     friction, damping, history, out["new"], out["force"], out["xi"],
+                     out["gap"], out["state"], out["energy"], out["dissipation"],
+                     out["dashpot"])
+
+
 def _square_history(slave, history_row):
     """The square of :func:`_one_node_in_a_square` with a full history row (pair, values) for
     the pair that held the contact; returns (state, energy, new history)."""
@@ -343,22 +362,11 @@ def _square_history(slave, history_row):
     history = np.zeros((4, 3))
     if history_row is not None:
         history[history_row[0]] = history_row[1]
-    new = np.zeros((4, 3))
-    state = np.zeros(4, dtype=np.int8)
-    energy = np.zeros(4)
-    _segment_contacts(0, 1, DT, position, np.zeros((7, 2)), np.full(7, 1e-3),
-                     np.array([4], dtype=np.int64), np.full(7, h), np.full(7, h),
-                     np.array([0, 0, 0, 0, 1, 1, 1], dtype=np.int64),
-                     np.array([0, 2], dtype=np.int64), np.array([4, 5], dtype=np.int64),
-                     np.array([0, 4], dtype=np.int64), np.arange(4, dtype=np.int64),
-                     np.array([[0, 1], [1, 2], [2, 3], [3, 0], [5, 4], [4, 6]], dtype=np.int64),
-                     np.array([0, 0, 0, 0, 1, 1], dtype=np.int64),
-                     np.array([[0, 1, 2, 3], [4, 4, 4, 4]], dtype=np.int64),
-                     np.array([0, 0, 0, 0, 1, 1], dtype=np.int64), np.full(6, h),
-                     np.zeros(7, dtype=np.int64), np.zeros(0, dtype=np.int64), KN, KT, 0.0, 0.0,
-                     history, new, np.zeros((4, 2)), np.zeros(4), np.zeros(4), state, energy,
-                     np.zeros((4, 2)), np.zeros(4))
-    return state, energy, new
+    out = dict(new=np.zeros((4, 3)), force=np.zeros((4, 2)), xi=np.zeros(4), gap=np.zeros(4),
+               state=np.zeros(4, dtype=np.int8), energy=np.zeros(4),
+               dissipation=np.zeros((4, 2)), dashpot=np.zeros(4))
+    _square_kernel(position, history, out)
+    return out["state"], out["energy"], out["new"]
 
 
 def test_a_node_near_but_outside_a_surface_writes_zeros_or_releases_its_history():
@@ -377,20 +385,9 @@ def test_a_node_near_but_outside_a_surface_writes_zeros_or_releases_its_history(
                    xi=np.zeros(4), gap=np.zeros(4), state=np.full(4, 7, dtype=np.int8),
                    energy=np.full(4, np.nan), dissipation=np.full((4, 2), np.nan),
                    dashpot=np.full(4, np.nan))
-        _segment_contacts(
-            0, 1, DT, np.vstack([np.array([[0, 0], [1, 0], [1, 1], [0, 1]], float) * h,
-                                 outside, outside - [h, 0.0], outside + [h, 0.0]]),
-            np.zeros((7, 2)), np.full(7, 1e-3), np.array([4], dtype=np.int64), np.full(7, h),
-            np.full(7, h), np.array([0, 0, 0, 0, 1, 1, 1], dtype=np.int64),
-            np.array([0, 2], dtype=np.int64), np.array([4, 5], dtype=np.int64),
-            np.array([0, 4], dtype=np.int64), np.arange(4, dtype=np.int64),
-            np.array([[0, 1], [1, 2], [2, 3], [3, 0], [5, 4], [4, 6]], dtype=np.int64),
-            np.array([0, 0, 0, 0, 1, 1], dtype=np.int64),
-            np.array([[0, 1, 2, 3], [4, 4, 4, 4]], dtype=np.int64),
-            np.array([0, 0, 0, 0, 1, 1], dtype=np.int64), np.full(6, h),
-            np.zeros(7, dtype=np.int64), np.zeros(0, dtype=np.int64), KN, KT, MU, ZETA,
-            history, out["new"], out["force"], out["xi"], out["gap"], out["state"],
-            out["energy"], out["dissipation"], out["dashpot"])
+        _square_kernel(np.vstack([np.array([[0, 0], [1, 0], [1, 1], [0, 1]], float) * h,
+                                  outside, outside - [h, 0.0], outside + [h, 0.0]]),
+                       history, out, friction=MU, damping=ZETA)
         assert out["gap"][2] == pytest.approx(2e-5, rel=1e-9)  # the geometry was computed
         assert out["state"].tolist() == [0, 0, 0, 0]
         for name in ("new", "force", "energy", "dashpot"):
