@@ -740,24 +740,7 @@ def mesh_polygon(vertices, element_size, smoothing_iterations=20, seed=0):
             f"mesh_polygon: element {int(bad[0])} has a non-positive corner Jacobian "
             f"({bad.size} such elements); vertices or element_size give a degenerate mesh"
         )
-    return _nodes_in_order_of_use(nodes, quads)
-
-
-def _nodes_in_order_of_use(nodes, quads):
-    """The same mesh with the nodes renumbered in the order the quads first use them.
-
-    The solver reads each quad's nodes; numbered this way they lie in memory in the order of
-    the quads, a forward sweep the hardware prefetches (the triangle split numbers the
-    lattice points, then the edge midpoints, then the centroids, so a quad's corners came
-    from three places: 6 % longer steps of an unbreakable 1e5-quad packing).
-    """
-    first_use = np.full(len(nodes), quads.size, dtype=np.int64)  # (an unused node goes last)
-    used, first_index = np.unique(quads.ravel(), return_index=True)
-    first_use[used] = first_index
-    old_of_new = np.argsort(first_use, kind="stable")
-    new_of_old = np.empty_like(old_of_new)
-    new_of_old[old_of_new] = np.arange(old_of_new.size)
-    return nodes[old_of_new], new_of_old[quads]
+    return nodes, quads
 
 
 def mesh_disc(diameter, element_size, n_sides=None, smoothing_iterations=20, seed=0):

@@ -348,29 +348,6 @@ def test_mesh_polygon_is_deterministic():
     check_valid_mesh(*other, vertices, diameter / 10)
 
 
-def test_mesh_polygon_numbers_nodes_in_order_of_use():
-    """Node ids ascend with the quads that first use them (the solver's memory order), and
-    the renumbering keeps the mesh: every quad has the corners it would have had."""
-    vertices, diameter = random_convex_polygon(np.random.default_rng(9))
-    nodes, quads = mesh_polygon(vertices, diameter / 10, seed=3)
-    _, first = np.unique(quads.ravel(), return_index=True)
-    assert len(first) == len(nodes)  # every node is used
-    np.testing.assert_array_equal(np.argsort(first, kind="stable"), np.arange(len(nodes)))
-    # the renumbering alone, on a shuffled numbering of this mesh
-    rng = np.random.default_rng(2)
-    shuffle = rng.permutation(len(nodes))
-    position = np.empty_like(nodes)
-    position[shuffle] = nodes
-    renumbered_nodes, renumbered_quads = meshing._nodes_in_order_of_use(position, shuffle[quads])
-    np.testing.assert_array_equal(renumbered_nodes, nodes)
-    np.testing.assert_array_equal(renumbered_quads, quads)
-    # an unused node is kept, last
-    extra = np.vstack([[[9.0, 9.0]], nodes])
-    kept_nodes, kept_quads = meshing._nodes_in_order_of_use(extra, quads + 1)
-    np.testing.assert_array_equal(kept_nodes[-1], [9.0, 9.0])
-    np.testing.assert_array_equal(kept_quads, quads)
-
-
 def test_mesh_polygon_quality_over_random_particles():
     """Property loop: 50 random Voronoi-like cells, 6 and 10 elements per diameter."""
     rng = np.random.default_rng(2024)
