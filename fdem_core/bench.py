@@ -759,10 +759,13 @@ def write_report(path: str, results: dict, command: str) -> None:
                 f"{res['bytes_per_element']:.0f} | {res['bit_identical']} |")
     min_seconds = results["settings"].get("min_seconds", 0.0)
     fewest = min(results["settings"]["threads"])
+    if min_seconds > 0.0:
+        raised = (f"raised where a run on {fewest} thread(s) (the fewest) would take less "
+                  f"than {min_seconds:g} s (timed on a probe after the warm-up)")
+    else:
+        raised = "not raised for short runs (--min-seconds 0)"
     lines += ["", f"steps: {results['settings']['element_steps']:.3g} element-steps / quads, "
-              f"raised where a run on {fewest} thread(s) (the fewest) would take less than "
-              f"{min_seconds:g} s "
-              "(timed on a probe after the warm-up). "
+              f"{raised}. "
               "element-steps/s: bulk quads x steps / wall time over all timed steps (the "
               "figure the targets are judged on); best chunk: the same over the fastest of the "
               "chunks in which the thread counts took turns, the least disturbed by other "

@@ -5,6 +5,7 @@ quick configuration (smallest size, few steps) and check that each figure the is
 printed, reported and sane (positive, counted, consistent), not how large it is.
 """
 
+import copy
 import importlib.util
 import re
 
@@ -132,6 +133,13 @@ def test_report_has_machine_figures_and_targets(quick, tmp_path):
     assert results["machine"]["cpu_model"] in text
     for target in results["targets"]:
         assert f"**{target['status']}**" in text
+    # with a minimum run length, the report names it and the thread count it was timed on
+    longer = copy.deepcopy(results)
+    longer["settings"]["min_seconds"] = 2.0
+    longer["settings"]["threads"] = [2, 1]
+    write_report(str(path), longer, "python -m fdem_core bench")
+    assert "raised where a run on 1 thread(s) (the fewest) would take less than 2 s" in \
+        path.read_text()
 
 
 def test_cli_quick_writes_report(tmp_path, capsys):
@@ -141,7 +149,10 @@ def test_cli_quick_writes_report(tmp_path, capsys):
                      "--element-steps", "2e4"]) == 0
     out = capsys.readouterr().out
     assert "unbreakable" in out and "bulk element-steps/s" in out
-    assert "Akantu" in report.read_text()
+    text = report.read_text()
+    assert "Akantu" in text
+    # --quick keeps the minimum run length off, and the report says so
+    assert "not raised for short runs (--min-seconds 0)" in text and "less than 0 s" not in text
 
 
 def test_min_seconds_lengthens_only_the_runs_that_would_be_too_short():
