@@ -8,7 +8,9 @@ Python:
 
 * ``bulk``: internal forces of the quads (:func:`fdem_core.bulk._quad_forces`);
 * ``cohesive``: CIE forces (:func:`fdem_core.cohesive._cie_forces`, on a copy of the CIE state,
-  so repeating it changes nothing the caller sees);
+  so repeating it changes nothing the caller sees). The driver runs each block's CIEs right
+  after its elements (their nodes are then in cache), so this phase is timed as the driver runs
+  it, elements and CIEs block by block, less the ``bulk`` phase;
 * ``gather``: the per-node sum of element and CIE corner forces;
 * ``contact_narrow``: node-to-segment and node-to-wall forces of the current pair list;
 * ``contact_broad``: one rebuild of the Verlet pair list (cell grid);
@@ -51,18 +53,29 @@ def _bulk_phase(repeats, position, velocity, element_nodes, shape_gradient, elem
 
 
 @njit(parallel=True, cache=True)
-def _cohesive_phase(repeats, step, position, velocity, cie_nodes, cie_weight, kn0, ks0,
-                    tensile_strength, cohesion, tan_phi, g1, g2, mixed_law, mixed_exponent,
-                    friction, beta, release_fraction,
-                    point_initiated, point_damage, point_dm0, point_teff0, point_dmf,
-                    point_dm_max, point_slip, point_traction, point_separation,
-                    point_released, cie_failure_step, cie_failure_mode, cie_released,
-                    cie_fracture_energy, cie_friction_energy, cie_elastic_energy,
-                    cie_damping_power, cie_force):
+def _bulk_and_cohesive_phase(repeats, step, position, velocity, element_nodes, shape_gradient,
+                             element_area, hourglass_vector, lame_lambda, shear_modulus,
+                             hourglass_coefficient, element_force, element_stress,
+                             element_strain_energy, element_damping_power, cie_block_start,
+                             cie_nodes, cie_weight, kn0, ks0,
+                             tensile_strength, cohesion, tan_phi, g1, g2, mixed_law,
+                             mixed_exponent, friction, beta, release_fraction,
+                             point_initiated, point_damage, point_dm0, point_teff0, point_dmf,
+                             point_dm_max, point_slip, point_traction, point_separation,
+                             point_released, cie_failure_step, cie_failure_mode, cie_released,
+                             cie_fracture_energy, cie_friction_energy, cie_elastic_energy,
+                             cie_damping_power, cie_force):
     for _ in range(repeats):
-        for b in prange((cie_nodes.shape[0] + BLOCK - 1) // BLOCK):
+        n_elements = element_nodes.shape[0]
+        for b in prange((n_elements + BLOCK - 1) // BLOCK):
             first = b * BLOCK
-            last = min(first + BLOCK, cie_nodes.shape[0])
+            last = min(first + BLOCK, n_elements)
+            _quad_forces(first, last, position, velocity, element_nodes, shape_gradient,
+                         element_area, hourglass_vector, lame_lambda, shear_modulus,
+                         hourglass_coefficient, beta, element_force, element_stress,
+                         element_strain_energy, element_damping_power)
+            first = cie_block_start[b]
+            last = cie_block_start[b + 1]
             _cie_forces(first, last, step, position, velocity, cie_nodes, cie_weight, kn0, ks0,
                         tensile_strength, cohesion, tan_phi, g1, g2, mixed_law, mixed_exponent,
                         friction, beta, release_fraction,
@@ -152,7 +165,9 @@ def phase_times(sim, repeats: int = 20) -> dict:
     dict
         ``bulk, cohesive, gather, contact_narrow, contact_broad, integration``: (wall, CPU)
         seconds per call on the current Numba thread count (CPU time of all the process's
-        threads); ``pairs``: candidate pairs of the rebuild.
+        threads); ``cohesive`` is the driver's element-and-CIE loop less ``bulk`` (the least
+        disturbed of 4 alternating rounds of each);
+        ``pairs``: candidate pairs of the rebuild.
     """
     from .simulation import _MIXED_LAW_CODE
 
@@ -161,15 +176,18 @@ def phase_times(sim, repeats: int = 20) -> dict:
     E = sim.material.youngs_modulus
     out = {}
     scratch_force = np.zeros_like(sim.element_force)
-    out["bulk"] = _timed(_bulk_phase, repeats, sim.position, sim.velocity,
-                         sim.mesh.element_nodes, sim.shape_gradient, sim.element_area,
-                         sim.hourglass_vector, sim.element_lame_lambda,
-                         sim.element_shear_modulus, sim.solver.hourglass_coefficient,
-                         sim.damping_beta, scratch_force, sim.element_stress.copy(),
-                         sim.element_strain_energy.copy(), sim._element_damping_power.copy())
+    bulk_args = (sim.position, sim.velocity, sim.mesh.element_nodes, sim.shape_gradient,
+                 sim.element_area, sim.hourglass_vector, sim.element_lame_lambda,
+                 sim.element_shear_modulus, sim.solver.hourglass_coefficient, sim.damping_beta,
+                 scratch_force, sim.element_stress.copy(), sim.element_strain_energy.copy(),
+                 sim._element_damping_power.copy())
     st = copy.deepcopy(sim.cie_state)
-    out["cohesive"] = _timed(
-        _cohesive_phase, repeats, sim.step, sim.position, sim.velocity, sim.mesh.cie_nodes,
+    both_args = (
+        sim.step, sim.position, sim.velocity,
+        sim.mesh.element_nodes, sim.shape_gradient, sim.element_area, sim.hourglass_vector,
+        sim.element_lame_lambda, sim.element_shear_modulus, sim.solver.hourglass_coefficient,
+        scratch_force, sim.element_stress.copy(), sim.element_strain_energy.copy(),
+        sim._element_damping_power.copy(), sim._cie_block_start, sim.mesh.cie_nodes,
         sim.cie_weight, sim.kn0, sim.ks0, law.tensile_strength, law.cohesion, tan_phi,
         law.fracture_energy_mode_1, law.fracture_energy_mode_2,
         _MIXED_LAW_CODE[law.mixed_mode_law], law.mixed_mode_exponent, sim.contact.friction,
@@ -178,6 +196,18 @@ def phase_times(sim, repeats: int = 20) -> dict:
         st.point_traction, st.point_separation, st.point_released, st.cie_failure_step,
         st.cie_failure_mode, st.cie_released, st.cie_fracture_energy, st.cie_friction_energy,
         st.cie_elastic_energy, st.cie_damping_power, st.cie_force)
+    # The CIEs' share is a difference of two timings: they take turns, and the least disturbed
+    # round of each is used, so that other work on the machine does not land in one of them.
+    rounds = 4
+    bulk_runs, both_runs = [], []
+    for _ in range(rounds):
+        bulk_runs.append(_timed(_bulk_phase, max(1, repeats // rounds), *bulk_args))
+        both_runs.append(_timed(_bulk_and_cohesive_phase, max(1, repeats // rounds),
+                                *both_args))
+    out["bulk"] = tuple(min(run[k] for run in bulk_runs) for k in range(2))
+    both = tuple(min(run[k] for run in both_runs) for k in range(2))
+    # what the CIEs add to the driver's element loop
+    out["cohesive"] = (both[0] - out["bulk"][0], both[1] - out["bulk"][1])
     out["gather"] = _timed(_gather_phase, repeats, sim._node_elem_ptr, sim._node_elem_entry,
                            sim._node_cie_ptr, sim._node_cie_entry, sim.element_force,
                            sim.cie_state.cie_force, np.zeros_like(sim._internal_force))

@@ -249,6 +249,7 @@ class Simulation:
         self.cie_state = CohesiveState.empty(c)
         self._cie_damping_energy = np.zeros(c)
         self._node_cie_ptr, self._node_cie_entry = _incidence(cn, n)
+        self._cie_block_start = _solver.cie_block_ranges(mesh.cie_elements[:, 0], m)
 
         # Contact surfaces: every element edge is a potential segment.
         self.seg_nodes = element_edges(mesh.element_nodes)
@@ -762,7 +763,7 @@ class Simulation:
                 st.cie_failure_mode,
                 st.cie_released, st.cie_fracture_energy, st.cie_friction_energy,
                 st.cie_elastic_energy, st.cie_damping_power, self._cie_damping_energy,
-                st.cie_force,
+                st.cie_force, self._cie_block_start,
                 self._contact_nodes, self.node_tributary, self.node_size, self.node_body,
                 self._node_glue, self._node_element, self._node_seg_ptr, self._node_seg,
                 self._edge_cie,

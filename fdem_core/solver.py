@@ -7,7 +7,9 @@ Central-difference integration with lumped masses. One step ``n`` of :func:`_adv
 2. refresh the Verlet contact list when a contact node moved more than half the margin;
 3. internal forces at ``x_n``: bulk quads (each with its own Lamé constants, so bodies can have
    their own material) and CIEs, each into its own slot, then gathered per node in a fixed
-   order (no scatter-add in parallel loops: bit-identical for any thread count);
+   order (no scatter-add in parallel loops: bit-identical for any thread count); each block
+   of elements is followed by its CIEs (:func:`cie_block_ranges`), whose nodes are then still
+   in cache;
 4. contact forces (node-to-segment and node-to-wall), scattered serially in pair order;
 5. external work of walls, applied loads and supports (trapezoidal rule);
 6. ``v_{n+1/2} = v_{n-1/2} + dt (f_ext + f_contact - f_int) / m``; supports and servo walls.
@@ -59,6 +61,46 @@ def _transfer_history(old_node, old_seg, old_ft, n_old, new_node, new_seg, new_f
                 new_ft[p, col] = old_ft[j, col]
 
 
+def cie_block_ranges(cie_face_a_element, n_elements, block=BLOCK):
+    """One contiguous range of CIEs per block of elements of the driver's loop.
+
+    The driver computes the CIEs ``start[b]:start[b + 1]`` right after the elements of block
+    ``b`` (``b * block`` to ``(b + 1) * block - 1``), so that the node positions and velocities
+    the elements have just read serve the CIEs from cache. With the CIEs numbered by the
+    element of face A (as :func:`fdem_core.mesh.insert_cohesive_elements` numbers them), a
+    block's range holds the CIEs whose face A is in the block; otherwise (a mesh numbered by
+    hand, an assembly saved before that order) the ranges split the CIEs evenly. The results
+    are the same either way: each CIE writes only its own slots.
+
+    Parameters
+    ----------
+    cie_face_a_element : (n_cie,) int array
+        Element of face A of each CIE (``Mesh.cie_elements[:, 0]``).
+    n_elements : int
+        Number of bulk elements.
+    block : int
+        Elements per block (the driver's :data:`BLOCK`).
+
+    Returns
+    -------
+    (n_blocks + 1,) int64
+        ``start``, with ``start[0] = 0`` and ``start[-1] = n_cie``.
+    """
+    face_a = np.asarray(cie_face_a_element, dtype=np.int64)
+    n_blocks = -(-int(n_elements) // block)
+    if n_blocks == 0:
+        if len(face_a):
+            raise ValueError("CIEs without elements")
+        return np.zeros(1, dtype=np.int64)
+    if np.all(face_a[1:] >= face_a[:-1]):
+        start = np.searchsorted(face_a, np.arange(n_blocks + 1, dtype=np.int64) * block)
+    else:
+        start = np.rint(np.linspace(0, len(face_a), n_blocks + 1))
+    start = start.astype(np.int64)
+    start[-1] = len(face_a)
+    return start
+
+
 @njit(cache=True)
 def _gathered_forces(first, last, node_elem_ptr, node_elem_entry, node_cie_ptr, node_cie_entry,
                      element_force, cie_force, internal_force):
@@ -100,7 +142,7 @@ def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild, first_is_n
              point_slip, point_traction, point_separation, point_released,
              cie_failure_step, cie_failure_mode, cie_released,
              cie_fracture_energy, cie_friction_energy, cie_elastic_energy, cie_damping_power,
-             cie_damping_energy, cie_force,
+             cie_damping_energy, cie_force, cie_block_start,
              contact_nodes, node_tributary, node_size, node_body, node_origin, node_element,
              node_seg_ptr, node_seg,
              edge_cie, cie_elements,
@@ -136,7 +178,6 @@ def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild, first_is_n
     """
     n_nodes = position.shape[0]
     n_elements = element_nodes.shape[0]
-    n_cie = cie_nodes.shape[0]
     n_contact = contact_nodes.shape[0]
     n_walls = wall_point.shape[0]
     for k in range(n_steps):
@@ -208,11 +249,10 @@ def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild, first_is_n
                          element_damping_power)
             for e in range(first, last):
                 element_damping_energy[e] += element_damping_power[e] * dt
-        for b in prange((n_cie + BLOCK - 1) // BLOCK):
-            first = b * BLOCK
-            last = min(first + BLOCK, n_cie)
-            _cie_forces(first, last, step, position, velocity, cie_nodes, cie_weight, kn0, ks0,
-                        tensile_strength, cohesion, tan_friction_angle, fracture_energy_1,
+            cie_first = cie_block_start[b]
+            cie_last = cie_block_start[b + 1]
+            _cie_forces(cie_first, cie_last, step, position, velocity, cie_nodes, cie_weight,
+                        kn0, ks0, tensile_strength, cohesion, tan_friction_angle, fracture_energy_1,
                         fracture_energy_2, mixed_law, mixed_exponent, cie_friction,
                         cie_damping_beta, release_fraction,
                         point_initiated, point_damage, point_dm0, point_teff0, point_dmf,
@@ -220,7 +260,7 @@ def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild, first_is_n
                         point_released, cie_failure_step, cie_failure_mode, cie_released,
                         cie_fracture_energy, cie_friction_energy, cie_elastic_energy,
                         cie_damping_power, cie_force)
-            for c in range(first, last):
+            for c in range(cie_first, cie_last):
                 cie_damping_energy[c] += cie_damping_power[c] * dt
                 # A CIE that failed or was released (whole or at one point) in this step
                 # changes the contact surfaces (counted here, while its state is in cache).

@@ -3,6 +3,7 @@
 import numpy as np
 
 import fdem_core as fc
+from fdem_core.solver import BLOCK, cie_block_ranges
 
 
 def _colliding_discs(min_pairs_capacity: int):
@@ -119,3 +120,48 @@ def test_contact_forces_act_on_contact_nodes_and_balance():
     crushed.run(20)  # on the platens, after the refresh of the contact surfaces
     assert crushed.cie_failed.any() and (crushed.contacts()["body_b"] < 0).sum() >= 2
     _assert_contact_forces_are_this_steps(crushed)
+
+
+def _breakable_discs(n_discs: int):
+    nodes, quads = fc.mesh_disc(0.02, 0.02 / 16)
+    parts = [(nodes + [0.025 * k, 0.0], quads) for k in range(n_discs)]
+    return fc.insert_cohesive_elements(fc.combine_meshes(parts))
+
+
+def test_each_element_block_takes_the_cies_whose_face_a_it_holds():
+    mesh = _breakable_discs(4)
+    face_a = mesh.cie_elements[:, 0]
+    start = cie_block_ranges(face_a, mesh.n_elements)
+    n_blocks = -(-mesh.n_elements // BLOCK)
+    assert n_blocks >= 3 and len(start) == n_blocks + 1
+    assert start[0] == 0 and start[-1] == mesh.n_cie and np.all(np.diff(start) >= 0)
+    for b in range(n_blocks):
+        assert np.all(face_a[start[b]:start[b + 1]] // BLOCK == b)
+    # CIEs in no particular order: the ranges still cover every CIE once, evenly
+    shuffled = np.random.default_rng(3).permutation(face_a)
+    start = cie_block_ranges(shuffled, mesh.n_elements)
+    assert start[0] == 0 and start[-1] == mesh.n_cie
+    assert np.diff(start).max() - np.diff(start).min() <= 1
+
+
+def test_the_cie_order_does_not_change_what_each_cie_sees():
+    """The driver runs each element block's CIE range after its elements; with the CIEs in a
+    shuffled order (ranges no longer follow the blocks) every CIE is still evaluated, once,
+    as in the model numbered by insert_cohesive_elements."""
+    mesh = _breakable_discs(4)
+    order = np.random.default_rng(5).permutation(mesh.n_cie)
+    shuffled = fc.Mesh(mesh.reference_position, mesh.element_nodes, mesh.element_body,
+                       cie_nodes=mesh.cie_nodes[order], cie_elements=mesh.cie_elements[order],
+                       cie_edges=mesh.cie_edges[order], node_origin=mesh.node_origin)
+    results = []
+    for model in (mesh, shuffled):
+        sim = fc.Simulation(model)
+        rng = np.random.default_rng(7)
+        sim.position[:] = model.reference_position + 1e-7 * rng.standard_normal(
+            model.reference_position.shape)
+        sim.evaluate()
+        results.append(sim.cie_state)
+    original, permuted = results
+    assert np.all(np.abs(original.point_separation).sum(axis=(1, 2)) > 0.0)
+    np.testing.assert_array_equal(permuted.point_separation, original.point_separation[order])
+    np.testing.assert_array_equal(permuted.cie_elastic_energy, original.cie_elastic_energy[order])
