@@ -16,6 +16,9 @@ Python:
 * ``contact_broad``: one rebuild of the Verlet pair list (cell grid);
 * ``integration``: the node moves and the velocity update.
 
+The kernels run as in most of the driver's steps: without recording the stresses and stored
+energies, which the driver writes in the last step of a call only.
+
 The sum of the per-step phases is compared by the benchmark with the measured step time; the
 difference is the serial rest of the driver (contact scatter, wall sums, Verlet check, health
 checks) and the Python work between driver calls (contact-surface refreshes after CIE failures).
@@ -49,7 +52,7 @@ def _bulk_phase(repeats, position, velocity, element_nodes, shape_gradient, elem
             _quad_forces(first, last, position, velocity, element_nodes, shape_gradient,
                          element_area, hourglass_vector, lame_lambda, shear_modulus,
                          hourglass_coefficient, beta, element_force, element_stress,
-                         element_strain_energy, element_damping_power)
+                         element_strain_energy, element_damping_power, False)
 
 
 @njit(parallel=True, cache=True)
@@ -73,7 +76,7 @@ def _bulk_and_cohesive_phase(repeats, step, position, velocity, element_nodes, s
             _quad_forces(first, last, position, velocity, element_nodes, shape_gradient,
                          element_area, hourglass_vector, lame_lambda, shear_modulus,
                          hourglass_coefficient, beta, element_force, element_stress,
-                         element_strain_energy, element_damping_power)
+                         element_strain_energy, element_damping_power, False)
             first = cie_block_start[b]
             last = cie_block_start[b + 1]
             _cie_forces(first, last, step, position, velocity, cie_nodes, cie_weight, kn0, ks0,
@@ -83,7 +86,7 @@ def _bulk_and_cohesive_phase(repeats, step, position, velocity, element_nodes, s
                         point_dm_max, point_slip, point_traction, point_separation,
                         point_released, cie_failure_step, cie_failure_mode, cie_released,
                         cie_fracture_energy, cie_friction_energy, cie_elastic_energy,
-                        cie_damping_power, cie_force)
+                        cie_damping_power, cie_force, False)
 
 
 @njit(parallel=True, cache=True)

@@ -104,13 +104,16 @@ def _quad_geometry(reference_position, element_nodes, shape_gradient, element_ar
 def _quad_forces(first, last, position, velocity, element_nodes, shape_gradient, element_area,
                  hourglass_vector, lame_lambda, shear_modulus, hourglass_coefficient,
                  damping_beta, element_force, element_stress, element_strain_energy,
-                 element_damping_power):
+                 element_damping_power, record):
     """Internal force, Cauchy stress, strain energy and damping power of elements ``first`` to
     ``last - 1``.
 
-    Writes ``element_force[e]`` (4, 2) N/m, ``element_stress[e]`` (xx, yy, xy) Pa,
-    ``element_strain_energy[e]`` J/m and ``element_damping_power[e]`` W/m of those elements,
-    and nothing else; ``lame_lambda`` and ``shear_modulus`` are per element (n_elements,) Pa.
+    Writes ``element_force[e]`` (4, 2) N/m and ``element_damping_power[e]`` W/m of those
+    elements and, when ``record``, ``element_stress[e]`` (xx, yy, xy) Pa and
+    ``element_strain_energy[e]`` J/m, and nothing else; ``lame_lambda`` and ``shear_modulus``
+    are per element (n_elements,) Pa. The time-step driver records only in the last step of a
+    call, the only one whose stresses and energies anyone reads, and so writes 32 bytes less
+    per element in every other step (and skips the Cauchy stress).
     Plain (not parallel) so that the driver can call it on blocks of elements inside its
     ``prange`` loop (one call per block: a call costs more than an element).
     """
@@ -206,14 +209,15 @@ def _quad_forces(first, last, position, velocity, element_nodes, shape_gradient,
             element_force[e, a, 0] = area * (pt00 * b0 + pt01 * b1) + hg0 * g
             element_force[e, a, 1] = area * (pt10 * b0 + pt11 * b1) + hg1 * g
 
-        # Cauchy stress of the elastic part, sigma = P F^T / det F.
-        inv_det = 1.0 / (f00 * f11 - f01 * f10)
-        element_stress[e, 0] = (p00 * f00 + p01 * f01) * inv_det
-        element_stress[e, 1] = (p10 * f10 + p11 * f11) * inv_det
-        element_stress[e, 2] = (p00 * f10 + p01 * f11) * inv_det
-
-        element_strain_energy[e] = (0.5 * area * (s00 * e00 + s11 * e11 + 2.0 * s01 * e01)
-                                    + 0.5 * hourglass_stiffness * (q0 * q0 + q1 * q1))
+        if record:
+            # Cauchy stress of the elastic part, sigma = P F^T / det F.
+            inv_det = 1.0 / (f00 * f11 - f01 * f10)
+            element_stress[e, 0] = (p00 * f00 + p01 * f01) * inv_det
+            element_stress[e, 1] = (p10 * f10 + p11 * f11) * inv_det
+            element_stress[e, 2] = (p00 * f10 + p01 * f11) * inv_det
+            element_strain_energy[e] = (
+                0.5 * area * (s00 * e00 + s11 * e11 + 2.0 * s01 * e01)
+                + 0.5 * hourglass_stiffness * (q0 * q0 + q1 * q1))
 
         # sum_a f_damp_a . v_a, in closed form: A0 S_d : Edot + beta k_hg |qdot|^2. The closed form
         # is non-negative by construction for a positive-definite elasticity tensor.
@@ -231,7 +235,8 @@ def _quad_forces_serial(position, velocity, element_nodes, shape_gradient, eleme
     _quad_forces(0, n_elements, position, velocity, element_nodes, shape_gradient, element_area,
                  hourglass_vector, np.full(n_elements, lame_lambda),
                  np.full(n_elements, shear_modulus), hourglass_coefficient, damping_beta,
-                 element_force, element_stress, element_strain_energy, element_damping_power)
+                 element_force, element_stress, element_strain_energy, element_damping_power,
+                 True)
 
 
 @njit(cache=True)

@@ -329,7 +329,7 @@ def _cie_forces(first, last, step, position, velocity, cie_nodes, cie_weight, kn
                 point_slip, point_traction, point_separation, point_released,
                 cie_failure_step, cie_failure_mode, cie_released,
                 cie_fracture_energy, cie_friction_energy, cie_elastic_energy, cie_damping_power,
-                cie_force):
+                cie_force, record):
     """Internal nodal forces and state update of CIEs ``first`` to ``last - 1`` for one step.
 
     Writes only slots ``first:last`` of every state/output array, so the driver can run blocks
@@ -363,6 +363,12 @@ def _cie_forces(first, last, step, position, velocity, cie_nodes, cie_weight, kn
         See :class:`CohesiveState`; updated in place.
     cie_force : (n_cie, 4, 2) float64
         Output: internal force (N/m) on each corner, in the order of ``cie_nodes``.
+    record : bool
+        Write the tractions and the stored energy of the CIEs whose points are both intact and
+        below the initiation surface (most CIEs, most steps). Their traction is ``k delta`` of
+        the stored separation, which this kernel reads in place of a traction it did not store;
+        the time-step driver records only in the last step of a call, the only one whose
+        tractions and energies anyone reads.
     """
     for c in range(first, last):
         if cie_released[c] != 0:
@@ -431,10 +437,14 @@ def _cie_forces(first, last, step, position, velocity, cie_nodes, cie_weight, kn
                 ts0 = k_s * ds0
                 tn1 = k_n * dn1
                 ts1 = k_s * ds1
-                point_traction[c, 0, 0] = tn0
-                point_traction[c, 0, 1] = ts0
-                point_traction[c, 1, 0] = tn1
-                point_traction[c, 1, 1] = ts1
+                if record:
+                    point_traction[c, 0, 0] = tn0
+                    point_traction[c, 0, 1] = ts0
+                    point_traction[c, 1, 0] = tn1
+                    point_traction[c, 1, 1] = ts1
+                    cie_elastic_energy[c] = weight * (
+                        _stored_energy(dn0, ds0, 0.0, 0.0, k_n, k_s)
+                        + _stored_energy(dn1, ds1, 0.0, 0.0, k_n, k_s))
                 point_separation[c, 0, 0] = dn0
                 point_separation[c, 0, 1] = ds0
                 point_separation[c, 1, 0] = dn1
@@ -449,9 +459,6 @@ def _cie_forces(first, last, step, position, velocity, cie_nodes, cie_weight, kn
                 damps1 = damping_beta * k_s * rs1
                 cie_damping_power[c] = (weight * (dampn0 * rn0 + damps0 * rs0)
                                         + weight * (dampn1 * rn1 + damps1 * rs1))
-                cie_elastic_energy[c] = weight * (
-                    _stored_energy(dn0, ds0, 0.0, 0.0, k_n, k_s)
-                    + _stored_energy(dn1, ds1, 0.0, 0.0, k_n, k_s))
                 fx0 = weight * ((tn0 + dampn0) * nx + (ts0 + damps0) * tx)
                 fy0 = weight * ((tn0 + dampn0) * ny + (ts0 + damps0) * ty)
                 fx1 = weight * ((tn1 + dampn1) * nx + (ts1 + damps1) * tx)
@@ -510,8 +517,13 @@ def _cie_forces(first, last, step, position, velocity, cie_nodes, cie_weight, kn
 
             delta_n_old = point_separation[c, k, 0]
             delta_s_old = point_separation[c, k, 1]
-            traction_n_old = point_traction[c, k, 0]
-            traction_s_old = point_traction[c, k, 1]
+            if point_initiated[c, k] == 0:
+                # intact: k delta, as stored in a recorded step (see ``record``)
+                traction_n_old = k_n * delta_n_old
+                traction_s_old = k_s * delta_s_old
+            else:
+                traction_n_old = point_traction[c, k, 0]
+                traction_s_old = point_traction[c, k, 1]
             if (point_initiated[c, k] == 0 and _initiation_excess(
                     delta_n, delta_s, k_n, k_s, tensile_strength, cohesion,
                     tan_friction_angle)[0] < 0.0):
@@ -665,7 +677,7 @@ def _cohesive_forces_serial(step, position, velocity, cie_nodes, cie_weight, kn0
                 point_dm_max, point_slip, point_traction, point_separation,
                 point_released, cie_failure_step, cie_failure_mode, cie_released,
                 cie_fracture_energy, cie_friction_energy, cie_elastic_energy,
-                cie_damping_power, cie_force)
+                cie_damping_power, cie_force, True)
 
 
 @njit(cache=True)

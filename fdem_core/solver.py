@@ -16,6 +16,11 @@ Central-difference integration with lumped masses. One step ``n`` of :func:`_adv
 
 After a call the arrays hold ``x_n``, ``v_{n+1/2}`` and ``v_{n-1/2}`` (``velocity_previous``), and
 every stored energy is evaluated at ``x_n``; :func:`_ledger` turns them into the energy ledger.
+The element stresses, the stored energies of the elements and the tractions and energies of
+the intact CIEs are written only in the last step of a call (``record`` of the kernels): the
+other steps do not need them. A call the driver returns from early (pair list full, surfaces
+changed) is continued by :meth:`fdem_core.simulation.Simulation._advance`, whose last call
+records; after ``STATUS_NOT_FINITE`` they are those of an earlier step.
 """
 
 from __future__ import annotations
@@ -239,6 +244,7 @@ def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild, first_is_n
                 build_position[i, 1] = position[contact_nodes[i], 1]
         # 3. Internal forces.
         n_changed = 0
+        record = k == n_steps - 1
         for b in prange((n_elements + BLOCK - 1) // BLOCK):
             first = b * BLOCK
             last = min(first + BLOCK, n_elements)
@@ -246,7 +252,7 @@ def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild, first_is_n
                          element_area, hourglass_vector, element_lame_lambda,
                          element_shear_modulus, hourglass_coefficient, bulk_damping_beta,
                          element_force, element_stress, element_strain_energy,
-                         element_damping_power)
+                         element_damping_power, record)
             for e in range(first, last):
                 element_damping_energy[e] += element_damping_power[e] * dt
             cie_first = cie_block_start[b]
@@ -259,7 +265,7 @@ def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild, first_is_n
                         point_dm_max, point_slip, point_traction, point_separation,
                         point_released, cie_failure_step, cie_failure_mode, cie_released,
                         cie_fracture_energy, cie_friction_energy, cie_elastic_energy,
-                        cie_damping_power, cie_force)
+                        cie_damping_power, cie_force, record)
             for c in range(cie_first, cie_last):
                 cie_damping_energy[c] += cie_damping_power[c] * dt
                 # A CIE that failed or was released (whole or at one point) in this step

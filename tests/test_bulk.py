@@ -191,7 +191,7 @@ def test_kernel_in_prange_driver_is_bit_identical_to_serial():
         n_blocks = (elements.shape[0] + 4) // 5
         for b in prange(n_blocks):
             _quad_forces(5 * b, min(5 * b + 5, elements.shape[0]), position, velocity, elements,
-                         B, area, gamma, lam, mu, c_hg, beta, force, stress, energy, power)
+                         B, area, gamma, lam, mu, c_hg, beta, force, stress, energy, power, True)
 
     rng = np.random.default_rng(20)
     X, elements, h = structured_mesh(6, 1.0e-2, jitter=0.2, rng=rng)

@@ -466,7 +466,7 @@ def _parallel_cohesive_forces(step, position, velocity, nodes, weight, kn0, ks0,
         _cie_forces(5 * b, min(5 * b + 5, n_cie), step, position, velocity, nodes, weight, kn0,
                     ks0, p0, p1, p2, p3, p4, p5, p6, p7, p8, p9, s[0], s[1], s[2], s[3], s[4],
                     s[5], s[6], s[7], s[8], s[9], s[10], s[11], s[12], s[13], s[14], s[15],
-                    s[16], s[17])
+                    s[16], s[17], True)
 
 
 def state_arrays(state):

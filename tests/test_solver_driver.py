@@ -165,3 +165,35 @@ def test_the_cie_order_does_not_change_what_each_cie_sees():
     assert np.all(np.abs(original.point_separation).sum(axis=(1, 2)) > 0.0)
     np.testing.assert_array_equal(permuted.point_separation, original.point_separation[order])
     np.testing.assert_array_equal(permuted.cie_elastic_energy, original.cie_elastic_energy[order])
+
+
+def test_stresses_and_stored_energies_read_the_same_after_one_call_or_many():
+    """The driver writes stresses, stored energies and intact CIE tractions in the last step of
+    a call only; a run in one call (interrupted by CIE failures and pair-list growth inside)
+    must end in the state of the same run in calls of one step each, which record every
+    step."""
+    def crushed(chunk):
+        nodes, quads = fc.mesh_disc(0.015, 0.015 / 8)
+        mesh = fc.insert_cohesive_elements(fc.make_mesh(nodes, quads))
+        sim = fc.Simulation(mesh)
+        sim.min_pairs_capacity = 1
+        y = mesh.reference_position[:, 1]
+        sim.add_wall((0.0, y.max()), (0.0, -1.0), velocity=(0.0, -0.5), friction=0.5)
+        sim.add_wall((0.0, y.min()), (0.0, 1.0), friction=0.5)
+        sim.run(2500)
+        for _ in range(500 // chunk):
+            sim.run(chunk)
+        return sim
+
+    one_call, step_by_step = crushed(500), crushed(1)
+    assert one_call.cie_failed.sum() > 0 and one_call.step == step_by_step.step == 3000
+    assert np.all(one_call.cie_state.cie_failure_step[one_call.cie_failed] > 0)
+    assert np.any(one_call.cie_state.cie_failure_step > 2500)  # failures inside the one call
+    assert np.abs(one_call.element_stress).max() > 0.0
+    for name in ("position", "velocity", "element_stress", "element_strain_energy"):
+        np.testing.assert_array_equal(getattr(one_call, name), getattr(step_by_step, name),
+                                      err_msg=name)
+    for name in one_call.cie_state.__dataclass_fields__:
+        np.testing.assert_array_equal(getattr(one_call.cie_state, name),
+                                      getattr(step_by_step.cie_state, name), err_msg=name)
+    assert one_call.energy() == step_by_step.energy()
