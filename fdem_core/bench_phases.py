@@ -91,14 +91,15 @@ def _bulk_and_cohesive_phase(repeats, step, position, velocity, element_nodes, s
 
 @njit(parallel=True, cache=True)
 def _gather_phase(repeats, node_elem_ptr, node_elem_entry, node_cie_ptr, node_cie_entry,
-                  element_force, cie_force, internal_force):
+                  element_force, cie_force, internal_force, own_corner):
     for _ in range(repeats):
         n_nodes = internal_force.shape[0]
         for b in prange((n_nodes + BLOCK - 1) // BLOCK):
             first = b * BLOCK
             last = min(first + BLOCK, n_nodes)
             _gathered_forces(first, last, node_elem_ptr, node_elem_entry, node_cie_ptr,
-                             node_cie_entry, element_force, cie_force, internal_force)
+                             node_cie_entry, element_force, cie_force, internal_force,
+                             own_corner)
 
 
 @njit(parallel=True, cache=True)
@@ -213,7 +214,8 @@ def phase_times(sim, repeats: int = 20) -> dict:
     out["cohesive"] = (both[0] - out["bulk"][0], both[1] - out["bulk"][1])
     out["gather"] = _timed(_gather_phase, repeats, sim._node_elem_ptr, sim._node_elem_entry,
                            sim._node_cie_ptr, sim._node_cie_entry, sim.element_force,
-                           sim.cie_state.cie_force, np.zeros_like(sim._internal_force))
+                           sim.cie_state.cie_force, np.zeros_like(sim._internal_force),
+                           sim._own_corner)
     capacity = sim._pair_node.shape[0]
     out["contact_narrow"] = _timed(
         _narrow_phase, repeats, sim.dt, sim.position, sim.velocity, sim.mass,

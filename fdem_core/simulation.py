@@ -225,6 +225,9 @@ class Simulation:
         self._element_damping_power = np.zeros(m)
         self._element_damping_energy = np.zeros(m)
         self._node_elem_ptr, self._node_elem_entry = _incidence(mesh.element_nodes, n)
+        # every node its own element's corner (breakable meshes): the gather needs no index
+        self._own_corner = bool(n == 4 * m and np.array_equal(mesh.element_nodes.ravel(),
+                                                              np.arange(n)))
         element_size = np.sqrt(self.element_area)
         incident_size = np.bincount(mesh.element_nodes.ravel(), np.repeat(element_size, 4), n)
         self.node_size = incident_size / np.bincount(mesh.element_nodes.ravel(), minlength=n)
@@ -745,6 +748,7 @@ class Simulation:
                 self.position, self.velocity, self.velocity_previous, self.mass, self.fixed,
                 self.prescribed_velocity, fixed_nodes, self.applied_force, has_applied,
                 self._reaction_previous, self._node_elem_ptr, self._node_elem_entry,
+                self._own_corner,
                 self._node_cie_ptr, self._node_cie_entry, self._internal_force,
                 self._contact_force,
                 self.mesh.element_nodes, self.shape_gradient, self.element_area,

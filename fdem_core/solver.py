@@ -108,19 +108,26 @@ def cie_block_ranges(cie_face_a_element, n_elements, block=BLOCK):
 
 @njit(cache=True)
 def _gathered_forces(first, last, node_elem_ptr, node_elem_entry, node_cie_ptr, node_cie_entry,
-                     element_force, cie_force, internal_force):
+                     element_force, cie_force, internal_force, own_corner):
     """Internal force (N/m) on nodes ``first <= i < last``: their elements' and CIEs' corner
     forces, gathered in a fixed order (no scatter-add, so the sum is the same whatever the
-    thread count). An entry is ``4 * item + corner``."""
+    thread count). An entry is ``4 * item + corner``. ``own_corner``: node ``i`` is corner
+    ``i % 4`` of element ``i // 4`` and of no other (a breakable mesh from
+    :func:`fdem_core.mesh.insert_cohesive_elements`), so its element entry is ``i`` and the
+    element incidence is not read (the same sum)."""
     element_corners = element_force.reshape((-1, 2))
     cie_corners = cie_force.reshape((-1, 2))
     for i in range(first, last):
         fx = 0.0
         fy = 0.0
-        for q in range(node_elem_ptr[i], node_elem_ptr[i + 1]):
-            entry = node_elem_entry[q]
-            fx += element_corners[entry, 0]
-            fy += element_corners[entry, 1]
+        if own_corner:
+            fx += element_corners[i, 0]
+            fy += element_corners[i, 1]
+        else:
+            for q in range(node_elem_ptr[i], node_elem_ptr[i + 1]):
+                entry = node_elem_entry[q]
+                fx += element_corners[entry, 0]
+                fy += element_corners[entry, 1]
         for q in range(node_cie_ptr[i], node_cie_ptr[i + 1]):
             entry = node_cie_entry[q]
             fx += cie_corners[entry, 0]
@@ -133,7 +140,7 @@ def _gathered_forces(first, last, node_elem_ptr, node_elem_entry, node_cie_ptr, 
 def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild, first_is_new,
              position, velocity, velocity_previous, mass, fixed, prescribed_velocity,
              fixed_nodes, applied_force, has_applied_force, reaction_previous,
-             node_elem_ptr, node_elem_entry, node_cie_ptr, node_cie_entry,
+             node_elem_ptr, node_elem_entry, own_corner, node_cie_ptr, node_cie_entry,
              internal_force, contact_force,
              element_nodes, shape_gradient, element_area, hourglass_vector,
              element_lame_lambda, element_shear_modulus, hourglass_coefficient,
@@ -277,7 +284,8 @@ def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild, first_is_n
             first = b * BLOCK
             last = min(first + BLOCK, n_nodes)
             _gathered_forces(first, last, node_elem_ptr, node_elem_entry, node_cie_ptr,
-                             node_cie_entry, element_force, cie_force, internal_force)
+                             node_cie_entry, element_force, cie_force, internal_force,
+                             own_corner)
         # 4. Contact forces. Every contact force acts on a contact node (slaves, the ends of
         # active segments, wall contacts), so only those entries are cleared; the others stay
         # zero (Simulation._refresh_contact_surfaces zeroes the nodes it takes off the list).

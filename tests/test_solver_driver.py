@@ -197,3 +197,25 @@ def test_stresses_and_stored_energies_read_the_same_after_one_call_or_many():
         np.testing.assert_array_equal(getattr(one_call.cie_state, name),
                                       getattr(step_by_step.cie_state, name), err_msg=name)
     assert one_call.energy() == step_by_step.energy()
+
+
+def test_the_gather_of_a_breakable_mesh_reads_no_element_incidence_and_sums_the_same():
+    """In a breakable mesh every node is the corner of one element only (node 4 e + k), and the
+    driver gathers the element forces without reading the incidence; the run must be the one
+    of the general gather, bit for bit."""
+    mesh = _breakable_discs(2)
+    runs = []
+    for own_corner in (True, False):
+        sim = fc.Simulation(mesh)
+        assert sim._own_corner  # detected
+        sim._own_corner = own_corner
+        rng = np.random.default_rng(13)
+        sim.velocity[:] = 0.05 * rng.standard_normal(sim.velocity.shape)
+        sim.run(300)
+        runs.append(sim)
+    assert np.abs(runs[0].position - mesh.reference_position).max() > 1e-8
+    assert np.abs(runs[0]._internal_force).max() > 0.0
+    np.testing.assert_array_equal(runs[0].position, runs[1].position)
+    np.testing.assert_array_equal(runs[0]._internal_force, runs[1]._internal_force)
+    nodes, quads = fc.mesh_disc(0.02, 0.02 / 16)
+    assert not fc.Simulation(fc.make_mesh(nodes, quads))._own_corner  # shared nodes
