@@ -728,8 +728,10 @@ def write_report(path: str, results: dict, command: str) -> None:
              "With Numba's OpenMP layer on a machine with more runnable processes than cores, "
              "the default (spinning) OpenMP wait policy makes each of the driver's parallel "
              "regions wait for a descheduled thread, and 2 threads run many times slower than "
-             "1; `OMP_WAIT_POLICY=PASSIVE` avoids that (the environment above says which "
-             "applied here).",
+             "1; `OMP_WAIT_POLICY=PASSIVE` avoids that, at the price of a thread wake-up "
+             "for every parallel region (about 50 us on 2 threads on an AMD EPYC VM, against "
+             "about 1 us spinning), which slows the 2-thread runs of mid-size models on an idle "
+             "machine (the environment above says which applied here).",
              "", "## Targets", "", "| target | measured | status |", "|---|---|---|"]
     for t in results["targets"]:
         lines.append(f"| {t['target']} | {t['measured']} | **{t['status']}** |")
