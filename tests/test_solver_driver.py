@@ -169,14 +169,13 @@ def test_the_cie_order_does_not_change_what_each_cie_sees():
 
 def test_stresses_and_stored_energies_read_the_same_after_one_call_or_many():
     """The driver writes stresses, stored energies and intact CIE tractions in the last step of
-    a call only; a run in one call (interrupted by CIE failures and pair-list growth inside)
-    must end in the state of the same run in calls of one step each, which record every
-    step."""
+    a call only; a run in one call (interrupted inside by CIE failures, which refresh the
+    contact surfaces) must end in the state of the same run in calls of one step each, which
+    record every step."""
     def crushed(chunk):
         nodes, quads = fc.mesh_disc(0.015, 0.015 / 8)
         mesh = fc.insert_cohesive_elements(fc.make_mesh(nodes, quads))
         sim = fc.Simulation(mesh)
-        sim.min_pairs_capacity = 1
         y = mesh.reference_position[:, 1]
         sim.add_wall((0.0, y.max()), (0.0, -1.0), velocity=(0.0, -0.5), friction=0.5)
         sim.add_wall((0.0, y.min()), (0.0, 1.0), friction=0.5)
