@@ -34,14 +34,18 @@ def test_growing_the_pair_list_mid_run_changes_nothing():
     assert np.array_equal(grown.velocity, reference.velocity)
 
 
-def _crushed_disc():
+def _crushed_disc(steps=6000, then=0, chunk=1):
+    """A breakable disc crushed between platens: ``steps`` in one run() call, then ``then``
+    more in calls of ``chunk`` steps."""
     nodes, quads = fc.mesh_disc(0.015, 0.015 / 8)
     mesh = fc.insert_cohesive_elements(fc.make_mesh(nodes, quads))
     sim = fc.Simulation(mesh)
     y = mesh.reference_position[:, 1]
     sim.add_wall((0.0, y.max()), (0.0, -1.0), velocity=(0.0, -0.5), friction=0.5)
     sim.add_wall((0.0, y.min()), (0.0, 1.0), friction=0.5)
-    sim.run(6000)
+    sim.run(steps)
+    for _ in range(then // chunk):
+        sim.run(chunk)
     return sim
 
 
@@ -172,19 +176,8 @@ def test_stresses_and_stored_energies_read_the_same_after_one_call_or_many():
     a call only; a run in one call (interrupted inside by CIE failures, which refresh the
     contact surfaces) must end in the state of the same run in calls of one step each, which
     record every step."""
-    def crushed(chunk):
-        nodes, quads = fc.mesh_disc(0.015, 0.015 / 8)
-        mesh = fc.insert_cohesive_elements(fc.make_mesh(nodes, quads))
-        sim = fc.Simulation(mesh)
-        y = mesh.reference_position[:, 1]
-        sim.add_wall((0.0, y.max()), (0.0, -1.0), velocity=(0.0, -0.5), friction=0.5)
-        sim.add_wall((0.0, y.min()), (0.0, 1.0), friction=0.5)
-        sim.run(2500)
-        for _ in range(500 // chunk):
-            sim.run(chunk)
-        return sim
-
-    one_call, step_by_step = crushed(500), crushed(1)
+    one_call = _crushed_disc(2500, then=500, chunk=500)
+    step_by_step = _crushed_disc(2500, then=500, chunk=1)
     assert one_call.cie_failed.sum() > 0 and one_call.step == step_by_step.step == 3000
     assert np.all(one_call.cie_state.cie_failure_step[one_call.cie_failed] > 0)
     assert np.any(one_call.cie_state.cie_failure_step > 2500)  # failures inside the one call
