@@ -103,10 +103,9 @@ def _gather_phase(repeats, node_elem_ptr, node_elem_entry, node_cie_ptr, node_ci
 
 
 @njit(parallel=True, cache=True)
-def _narrow_phase(repeats, dt, position, velocity, mass, contact_nodes, node_tributary,
-                  node_size, node_body, node_seg_ptr, node_seg, pair_start, pair_seg,
-                  seg_nodes, seg_element, element_nodes, seg_body, seg_size, seg_fan_ptr,
-                  seg_fan, normal_penalty,
+def _narrow_phase(repeats, dt, position, velocity, mass, contact_nodes, contact_tributary,
+                  contact_size, node_seg_ptr, node_seg_ends, pair_start, pair_seg, pair_segment,
+                  pair_seg_size, element_nodes, seg_fan_ptr, seg_fan, normal_penalty,
                   tangential_penalty, friction, contact_damping, pair_ft_old, pair_ft_new,
                   pair_force, pair_xi, pair_gap, pair_state, pair_energy, pair_dissipation,
                   pair_dashpot_force, wall_point, wall_normal, wall_velocity, wall_friction,
@@ -118,14 +117,14 @@ def _narrow_phase(repeats, dt, position, velocity, mass, contact_nodes, node_tri
             first = b * BLOCK
             last = min(first + BLOCK, n_contact)
             _segment_contacts(first, last, dt, position, velocity, mass, contact_nodes,
-                              node_tributary, node_size, node_body, node_seg_ptr, node_seg,
-                              pair_start, pair_seg, seg_nodes, seg_element, element_nodes,
-                              seg_body, seg_size, seg_fan_ptr, seg_fan, normal_penalty,
-                              tangential_penalty, friction, contact_damping, pair_ft_old,
-                              pair_ft_new, pair_force, pair_xi, pair_gap, pair_state,
-                              pair_energy, pair_dissipation, pair_dashpot_force)
+                              contact_tributary, contact_size, node_seg_ptr, node_seg_ends,
+                              pair_start, pair_seg, pair_segment, pair_seg_size, element_nodes,
+                              seg_fan_ptr, seg_fan, normal_penalty, tangential_penalty, friction,
+                              contact_damping, pair_ft_old, pair_ft_new, pair_force, pair_xi,
+                              pair_gap, pair_state, pair_energy, pair_dissipation,
+                              pair_dashpot_force)
             _wall_contacts(first, last, dt, position, velocity, mass, contact_nodes,
-                           node_tributary, node_size, wall_point, wall_normal, wall_velocity,
+                           contact_tributary, contact_size, wall_point, wall_normal, wall_velocity,
                            wall_friction, normal_penalty, tangential_penalty, contact_damping,
                            wall_ft_old, wall_ft_new, wall_node_force, wall_node_energy,
                            wall_node_dissipation, wall_node_dashpot_force, wall_node_state)
@@ -219,10 +218,10 @@ def phase_times(sim, repeats: int = 20) -> dict:
     capacity = sim._pair_node.shape[0]
     out["contact_narrow"] = _timed(
         _narrow_phase, repeats, sim.dt, sim.position, sim.velocity, sim.mass,
-        sim._contact_nodes, sim.node_tributary, sim.node_size, sim.node_body,
-        sim._node_seg_ptr, sim._node_seg, sim._pair_start, sim._pair_seg, sim.seg_nodes,
-        sim.seg_element, sim.mesh.element_nodes, sim.seg_body, sim.seg_size,
-        sim._seg_fan_ptr, sim._seg_fan, sim.contact.normal_penalty_factor * E,
+        sim._contact_nodes, sim._contact_tributary, sim._contact_size, sim._node_seg_ptr,
+        sim._node_seg_ends, sim._pair_start, sim._pair_seg, sim._pair_segment,
+        sim._pair_seg_size, sim.mesh.element_nodes, sim._seg_fan_ptr, sim._seg_fan,
+        sim.contact.normal_penalty_factor * E,
         sim.contact.tangential_penalty_factor * E,
         sim.contact.friction, sim.contact.damping_ratio, sim._pair_ft_old.copy(),
         np.zeros_like(sim._pair_ft_old), np.zeros((capacity, 2)), np.zeros(capacity),

@@ -228,6 +228,43 @@ def segment_tributary_lengths(reference_position, seg_nodes, seg_active, n_nodes
     return tributary
 
 
+# Columns of a pair's segment data (``pair_segment``, see _fill_pair_segments).
+PAIR_SEGMENT_COLUMNS = 4
+
+
+@njit(cache=True)
+def _fill_pair_segments(count, pair_node, pair_seg, contact_body, seg_nodes, seg_element,
+                        seg_body, seg_size, pair_segment, pair_seg_size):
+    """Copy what the contact kernels read of each pair's segment into per-pair rows.
+
+    The kernels run through the pairs in order, so rows indexed by the pair are read as one
+    stream; indexed by the segment they cost a cache miss each (pairs reach segments all over
+    the model). Written whenever the pair list is built.
+
+    Parameters
+    ----------
+    count : int
+        Pairs ``0 <= p < count`` are filled.
+    pair_node, pair_seg : (capacity,) int64
+        Contact-node index and segment of each pair.
+    contact_body : (n_contact,) int64
+        Body of each contact node.
+    pair_segment : (capacity, 4) int64
+        Output: the segment's end nodes ``a, b``, its element and the selection group of the
+        pair (:func:`_master_group`: the master body, or ``-1 - element`` for a master in the
+        slave's own body).
+    pair_seg_size : (capacity,) float64
+        Output: the segment's element size (m).
+    """
+    for p in range(count):
+        s = pair_seg[p]
+        pair_segment[p, 0] = seg_nodes[s, 0]
+        pair_segment[p, 1] = seg_nodes[s, 1]
+        pair_segment[p, 2] = seg_element[s]
+        pair_segment[p, 3] = _master_group(s, contact_body[pair_node[p]], seg_body, seg_element)
+        pair_seg_size[p] = seg_size[s]
+
+
 @njit(cache=True)
 def _friction_dissipation(ft_old, ft_new, slide, kt):
     """Energy (J/m) dissipated by the tangential spring over one step of relative slide.
@@ -279,11 +316,10 @@ def _master_group(s, slave_body, seg_body, seg_element):
 
 
 @njit(cache=True)
-def _facing(p, position, pair_seg, seg_nodes, normal_x, normal_y):
+def _facing(p, position, pair_segment, normal_x, normal_y):
     """Cosine between the outward normal of pair ``p``'s segment and the slave's normal."""
-    s = pair_seg[p]
-    a = seg_nodes[s, 0]
-    b = seg_nodes[s, 1]
+    a = pair_segment[p, 0]
+    b = pair_segment[p, 1]
     ex = position[b, 0] - position[a, 0]
     ey = position[b, 1] - position[a, 1]
     length = np.sqrt(ex * ex + ey * ey)
@@ -292,8 +328,7 @@ def _facing(p, position, pair_seg, seg_nodes, normal_x, normal_y):
 
 @njit(cache=True)
 def _contact_face(start, stop, group, held_depth, dt, position, velocity, node, normal_x,
-                  normal_y, pair_seg, pair_gap, pair_xi, pair_state, seg_nodes, seg_size,
-                  node_body, seg_body, seg_element):
+                  normal_y, pair_segment, pair_seg_size, pair_gap, pair_xi, pair_state):
     """Candidate pair (in ``[start, stop)``, of selection ``group``) that carries the contact.
 
     Of the faces the node is inside, the one facing the node's own outward normal most squarely
@@ -314,23 +349,22 @@ def _contact_face(start, stop, group, held_depth, dt, position, velocity, node, 
     for q in range(start, stop):
         if pair_state[q] != 1:
             continue
-        s = pair_seg[q]
-        if _master_group(s, node_body[node], seg_body, seg_element) != group:
+        if pair_segment[q, 3] != group:
             continue
-        facing = _facing(q, position, pair_seg, seg_nodes, normal_x, normal_y)
+        facing = _facing(q, position, pair_segment, normal_x, normal_y)
         if (any_face < 0 or facing < any_facing - 1e-9
                 or (facing <= any_facing + 1e-9 and pair_gap[q] > pair_gap[any_face])):
             any_face = q
             any_facing = facing
-        a = seg_nodes[s, 0]
-        b = seg_nodes[s, 1]
+        a = pair_segment[q, 0]
+        b = pair_segment[q, 1]
         xi = pair_xi[q]
         ex = position[b, 0] - position[a, 0]
         ey = position[b, 1] - position[a, 1]
         length = np.sqrt(ex * ex + ey * ey)
         vrx = velocity[node, 0] - ((1.0 - xi) * velocity[a, 0] + xi * velocity[b, 0])
         vry = velocity[node, 1] - ((1.0 - xi) * velocity[a, 1] + xi * velocity[b, 1])
-        slack = dt * abs(vrx * ey - vry * ex) / length + _DEPTH_SLACK * seg_size[s]
+        slack = dt * abs(vrx * ey - vry * ex) / length + _DEPTH_SLACK * pair_seg_size[q]
         if -pair_gap[q] > held_depth + slack:
             continue
         if (allowed < 0 or facing < allowed_facing - 1e-9
@@ -343,14 +377,16 @@ def _contact_face(start, stop, group, held_depth, dt, position, velocity, node, 
 
 
 @njit(cache=True)
-def _node_normal(i, position, node_seg_ptr, node_seg, seg_nodes):
-    """Outward normal of contact node ``i``: sum of its active segments' outward normals."""
+def _node_normal(i, position, node_seg_ptr, node_seg_ends):
+    """Outward normal of contact node ``i``: sum of its active segments' outward normals.
+
+    ``node_seg_ends[node_seg_ptr[i]:node_seg_ptr[i + 1]]``: the end nodes of those segments.
+    """
     sx = 0.0
     sy = 0.0
     for q in range(node_seg_ptr[i], node_seg_ptr[i + 1]):
-        s = node_seg[q]
-        a = seg_nodes[s, 0]
-        b = seg_nodes[s, 1]
+        a = node_seg_ends[q, 0]
+        b = node_seg_ends[q, 1]
         # (ey, -ex) is the outward normal times the length: longer faces weigh more
         sx += position[b, 1] - position[a, 1]
         sy -= position[b, 0] - position[a, 0]
@@ -361,11 +397,10 @@ def _node_normal(i, position, node_seg_ptr, node_seg, seg_nodes):
 
 
 @njit(cache=True)
-def _segment_contacts(first, last, dt, position, velocity, mass, contact_nodes, node_tributary,
-                      node_size, node_body, node_seg_ptr, node_seg, pair_start, pair_seg, seg_nodes,
-                      seg_element, element_nodes, seg_body,
-                      seg_size, seg_fan_ptr, seg_fan, normal_penalty, tangential_penalty,
-                      friction, damping_ratio,
+def _segment_contacts(first, last, dt, position, velocity, mass, contact_nodes,
+                      contact_tributary, contact_size, node_seg_ptr, node_seg_ends, pair_start,
+                      pair_seg, pair_segment, pair_seg_size, element_nodes, seg_fan_ptr, seg_fan,
+                      normal_penalty, tangential_penalty, friction, damping_ratio,
                       pair_ft_old, pair_ft_new, pair_force, pair_xi, pair_gap, pair_state,
                       pair_energy, pair_dissipation, pair_dashpot_force):
     """Node-to-segment contact forces of contact nodes ``first <= i < last`` against their
@@ -386,7 +421,11 @@ def _segment_contacts(first, last, dt, position, velocity, mass, contact_nodes, 
     Only one segment per (slave node, master body) is active; for contacts inside one body
     (fragments) the selection is per master element, by :func:`_contact_face`.
     ``seg_fan_ptr``, ``seg_fan``: CSR map segment -> the other elements of its body at its end
-    nodes (:func:`fdem_core.simulation._segment_fans`).
+    nodes (:func:`fdem_core.simulation._segment_fans`). What the kernel reads of a node or a
+    segment comes in rows of the contact node (``contact_tributary``, ``contact_size``: the
+    node's tributary length and element size, m; ``node_seg_ends``) and of the pair
+    (``pair_segment``, ``pair_seg_size``, :func:`_fill_pair_segments`), which it reads in
+    order: looked up by node or segment id, each costs a cache miss.
 
     A contact found deeper than its depth so far plus what one step's motion covers (a node that
     went in where no face was a contact surface yet, e.g. beside a failed CIE whose faces open to
@@ -407,9 +446,8 @@ def _segment_contacts(first, last, dt, position, velocity, mass, contact_nodes, 
         any_penetrating = False
         any_history = False
         for p in range(start, stop):
-            s = pair_seg[p]
-            a = seg_nodes[s, 0]
-            b = seg_nodes[s, 1]
+            a = pair_segment[p, 0]
+            b = pair_segment[p, 1]
             ex = position[b, 0] - position[a, 0]
             ey = position[b, 1] - position[a, 1]
             length = np.sqrt(ex * ex + ey * ey)
@@ -429,11 +467,14 @@ def _segment_contacts(first, last, dt, position, velocity, mass, contact_nodes, 
             # place a node went in unresisted (7.5e-5 m and 1.7e-4 m at sigma_3 = 2 MPa) and met
             # the full force when it came under a face, creating kn g^2 / 2 = 31 J/m and 190 J/m
             # from nothing. (Not inside one body: fragments have their faces in every element.)
-            penetrating = pair_gap[p] < 0.0 and pair_gap[p] > -0.5 * seg_size[s]
+            penetrating = pair_gap[p] < 0.0 and pair_gap[p] > -0.5 * pair_seg_size[p]
             if penetrating:
-                penetrating = _inside_element(xs, ys, seg_element[s], element_nodes, position)
-                if (not penetrating and seg_body[s] != node_body[node] and pair_xi[p] >= 0.0
+                penetrating = _inside_element(xs, ys, pair_segment[p, 2], element_nodes,
+                                              position)
+                # (a group >= 0 is a master body other than the slave's)
+                if (not penetrating and pair_segment[p, 3] >= 0 and pair_xi[p] >= 0.0
                         and pair_xi[p] <= 1.0):
+                    s = pair_seg[p]
                     for q in range(seg_fan_ptr[s], seg_fan_ptr[s + 1]):
                         if _inside_element(xs, ys, seg_fan[q], element_nodes, position):
                             penetrating = True
@@ -459,28 +500,23 @@ def _segment_contacts(first, last, dt, position, velocity, mass, contact_nodes, 
         normal_x = 0.0
         normal_y = 0.0
         if any_penetrating:
-            normal_x, normal_y = _node_normal(i, position, node_seg_ptr, node_seg, seg_nodes)
+            normal_x, normal_y = _node_normal(i, position, node_seg_ptr, node_seg_ends)
         for p in range(start, stop):
-            s = pair_seg[p]
-            group = _master_group(s, node_body[node], seg_body, seg_element)
+            group = pair_segment[p, 3]
             # Is p the representative of its group (first in order)?
-            first = True
+            representative = True
             for q in range(start, p):
-                sq = pair_seg[q]
-                gq = _master_group(sq, node_body[node], seg_body, seg_element)
-                if gq == group:
-                    first = False
+                if pair_segment[q, 3] == group:
+                    representative = False
                     break
-            if not first:
+            if not representative:
                 continue
             ft_history = 0.0
             length_history = 0.0
             held_depth = 0.0
             held_offset = 0.0
             for q in range(p, stop):
-                sq = pair_seg[q]
-                gq = _master_group(sq, node_body[node], seg_body, seg_element)
-                if gq != group:
+                if pair_segment[q, 3] != group:
                     continue
                 ft_history += pair_ft_old[q, 0]
                 length_history += pair_ft_old[q, 1]
@@ -489,26 +525,23 @@ def _segment_contacts(first, last, dt, position, velocity, mass, contact_nodes, 
                     held_depth = max(0.0, -pair_gap[q])
                     held_offset = pair_ft_old[q, 2]
             chosen = _contact_face(p, stop, group, held_depth, dt, position, velocity, node,
-                                   normal_x, normal_y, pair_seg, pair_gap, pair_xi, pair_state,
-                                   seg_nodes, seg_size, node_body, seg_body, seg_element)
+                                   normal_x, normal_y, pair_segment, pair_seg_size, pair_gap,
+                                   pair_xi, pair_state)
             for q in range(p, stop):
-                sq = pair_seg[q]
-                gq = _master_group(sq, node_body[node], seg_body, seg_element)
-                if gq == group and q != chosen:
+                if pair_segment[q, 3] == group and q != chosen:
                     pair_state[q] = 0
             # The slave's element size sets the penalty, so a pair keeps its stiffness when the
             # active segment changes. Two-pass: each pass carries half the penalty per unit length.
-            length = _contact_length(length_history, node_tributary[node])
-            kn = 0.5 * normal_penalty / node_size[node] * length
-            kt = 0.5 * tangential_penalty / node_size[node] * length
+            length = _contact_length(length_history, contact_tributary[i])
+            kn = 0.5 * normal_penalty / contact_size[i] * length
+            kt = 0.5 * tangential_penalty / contact_size[i] * length
             if chosen < 0:
                 # Contact lost: the stored tangential energy is gone with it.
                 if ft_history != 0.0:
                     pair_dissipation[p, 0] += 0.5 * ft_history * ft_history / kt
                 continue
-            s = pair_seg[chosen]
-            a = seg_nodes[s, 0]
-            b = seg_nodes[s, 1]
+            a = pair_segment[chosen, 0]
+            b = pair_segment[chosen, 1]
             xi = pair_xi[chosen]
             ex = position[b, 0] - position[a, 0]
             ey = position[b, 1] - position[a, 1]
@@ -532,7 +565,7 @@ def _segment_contacts(first, last, dt, position, velocity, mass, contact_nodes, 
             depth = -pair_gap[chosen]
             offset = min(held_offset, depth)
             held_effective = max(0.0, held_depth - held_offset)
-            slack = dt * abs(gap_rate) + _DEPTH_SLACK * seg_size[s]
+            slack = dt * abs(gap_rate) + _DEPTH_SLACK * pair_seg_size[chosen]
             if depth - offset > held_effective + slack:
                 offset = depth - held_effective
             gap = offset - depth  # <= 0
@@ -561,11 +594,11 @@ def _segment_contacts(first, last, dt, position, velocity, mass, contact_nodes, 
 
 
 @njit(cache=True)
-def _wall_contacts(first, last, dt, position, velocity, mass, contact_nodes, node_tributary,
-                   node_size, wall_point, wall_normal, wall_velocity, wall_friction, normal_penalty,
-                   tangential_penalty, damping_ratio, wall_ft_old, wall_ft_new, wall_node_force,
-                   wall_node_energy, wall_node_dissipation, wall_node_dashpot_force,
-                   wall_node_state):
+def _wall_contacts(first, last, dt, position, velocity, mass, contact_nodes, contact_tributary,
+                   contact_size, wall_point, wall_normal, wall_velocity, wall_friction,
+                   normal_penalty, tangential_penalty, damping_ratio, wall_ft_old, wall_ft_new,
+                   wall_node_force, wall_node_energy, wall_node_dissipation,
+                   wall_node_dashpot_force, wall_node_state):
     """Contact of contact nodes ``first <= i < last`` with every rigid wall (a half-plane).
 
     A wall is the line through ``wall_point[w]`` with unit normal ``wall_normal[w]`` pointing
@@ -594,7 +627,7 @@ def _wall_contacts(first, last, dt, position, velocity, mass, contact_nodes, nod
                 wall_node_state[i] = WALL_IDLE
                 continue
         holds = False
-        h = node_size[node]
+        h = contact_size[i]
         normal_per_length = normal_penalty / h
         tangential_per_length = tangential_penalty / h
         for w in range(wall_point.shape[0]):
@@ -613,7 +646,7 @@ def _wall_contacts(first, last, dt, position, velocity, mass, contact_nodes, nod
             wall_ft_new[i, w, 0] = 0.0
             wall_ft_new[i, w, 1] = 0.0
             ft_history = wall_ft_old[i, w, 0]
-            length = _contact_length(wall_ft_old[i, w, 1], node_tributary[node])
+            length = _contact_length(wall_ft_old[i, w, 1], contact_tributary[i])
             if gap >= 0.0:
                 if ft_history != 0.0:
                     kt = tangential_per_length * length
@@ -651,7 +684,7 @@ def _wall_contacts(first, last, dt, position, velocity, mass, contact_nodes, nod
 
 @njit(cache=True)
 def _dashpot_mid_step_works(first, last, dt, position, velocity, velocity_previous,
-                           contact_nodes, pair_start, pair_seg, seg_nodes, pair_xi, pair_state,
+                           contact_nodes, pair_start, pair_segment, pair_xi, pair_state,
                            pair_dashpot_force, pair_dissipation, wall_normal, wall_velocity,
                            wall_displacement_step, wall_node_dashpot_force,
                            wall_node_dissipation, wall_node_state, node_contact_dissipation):
@@ -682,9 +715,8 @@ def _dashpot_mid_step_works(first, last, dt, position, velocity, velocity_previo
             force = pair_dashpot_force[p]
             if pair_state[p] != 1 or force == 0.0:
                 continue
-            s = pair_seg[p]
-            a = seg_nodes[s, 0]
-            b = seg_nodes[s, 1]
+            a = pair_segment[p, 0]
+            b = pair_segment[p, 1]
             xi = pair_xi[p]
             ex = position[b, 0] - position[a, 0]
             ey = position[b, 1] - position[a, 1]

@@ -24,7 +24,8 @@ from scipy.sparse.csgraph import connected_components
 from . import solver as _solver
 from .bulk import bulk_geometry, lumped_mass
 from .cohesive import CohesiveState, penalty_stiffness
-from .contact import PAIR_HISTORY_COLUMNS, build_candidate_pairs, segment_tributary_lengths
+from .contact import (PAIR_HISTORY_COLUMNS, PAIR_SEGMENT_COLUMNS, _fill_pair_segments,
+                      build_candidate_pairs, segment_tributary_lengths)
 from .mesh import Mesh, element_edges
 from .parameters import CohesiveParameters, ContactParameters, Material, SolverParameters
 from .timestep import bulk_frequency_bound, spring_frequency_bound, stable_time_step
@@ -375,13 +376,18 @@ class Simulation:
         # The driver clears the contact forces of contact nodes only (no other node gets any).
         self._contact_force[self.node_tributary <= 0] = 0.0
         k = len(self._contact_nodes)
-        # Active segments of each contact node (CSR), for the node's outward normal.
+        # What the contact kernels read of each contact node, in contact-node order (read in
+        # that order, these rows stream; looked up by node id, each would be a cache miss).
+        self._contact_tributary = self.node_tributary[self._contact_nodes]
+        self._contact_size = self.node_size[self._contact_nodes]
+        self._contact_body = self.node_body[self._contact_nodes].astype(np.int64)
+        # End nodes of the active segments of each contact node (CSR), for its outward normal.
         index = np.full(n, -1, dtype=np.int64)
         index[self._contact_nodes] = np.arange(k)
         ends = self.seg_nodes[self.active_segments]
         owner = index[ends.ravel()]
         order = np.argsort(owner, kind="stable")
-        self._node_seg = np.repeat(self.active_segments, 2)[order]
+        self._node_seg_ends = self.seg_nodes[np.repeat(self.active_segments, 2)[order]]
         self._node_seg_ptr = np.zeros(k + 1, dtype=np.int64)
         np.cumsum(np.bincount(owner, minlength=k), out=self._node_seg_ptr[1:])
         self._verlet_margin = self.solver.verlet_margin * float(self.node_size.min())
@@ -395,6 +401,9 @@ class Simulation:
         self._pair_node[:count] = pair_node
         self._pair_seg[:count] = pair_seg
         self._pair_count[0] = count
+        _fill_pair_segments(count, self._pair_node, self._pair_seg, self._contact_body,
+                            self.seg_nodes, self.seg_element, self.seg_body, self.seg_size,
+                            self._pair_segment, self._pair_seg_size)
         if old_count:
             new_keys = self._contact_nodes[pair_node] * len(self.seg_nodes) + pair_seg
             where = np.searchsorted(old_keys, new_keys)
@@ -472,6 +481,9 @@ class Simulation:
             setattr(self, name, new)
         grow("_pair_node", capacity, np.int64)
         grow("_pair_seg", capacity, np.int64)
+        # the pair's segment, as the kernels read it (contact._fill_pair_segments)
+        grow("_pair_segment", (capacity, PAIR_SEGMENT_COLUMNS), np.int64)
+        grow("_pair_seg_size", capacity, np.float64)
         # history of each pair: tangential force (N/m), contact length of an ongoing contact (m),
         # initial-penetration offset (m)
         grow("_pair_ft_old", (capacity, PAIR_HISTORY_COLUMNS), np.float64)
@@ -768,15 +780,17 @@ class Simulation:
                 st.cie_released, st.cie_fracture_energy, st.cie_friction_energy,
                 st.cie_elastic_energy, st.cie_damping_power, self._cie_damping_energy,
                 st.cie_force, self._cie_block_start,
-                self._contact_nodes, self.node_tributary, self.node_size, self.node_body,
-                self._node_glue, self._node_element, self._node_seg_ptr, self._node_seg,
+                self._contact_nodes, self._contact_tributary, self._contact_size,
+                self._contact_body, self._node_glue, self._node_element, self._node_seg_ptr,
+                self._node_seg_ends,
                 self._edge_cie,
                 self.mesh.cie_elements, self.seg_nodes, self.seg_element, self.seg_body,
                 self.seg_size, self._seg_fan_ptr, self._seg_fan, self.active_segments,
                 self.contact.normal_penalty_factor * E,
                 self.contact.tangential_penalty_factor * E,
                 self.contact.friction, self.contact.damping_ratio, self._verlet_margin,
-                self._pair_node, self._pair_seg, self._pair_start, self._pair_count,
+                self._pair_node, self._pair_seg, self._pair_segment, self._pair_seg_size,
+                self._pair_start, self._pair_count,
                 self._pair_ft_old, self._pair_ft_new, self._pair_force, self._pair_xi,
                 self._pair_gap, self._pair_state, self._pair_energy, self._pair_dissipation,
                 self._pair_dashpot_force, self._build_position, self._node_contact_dissipation,

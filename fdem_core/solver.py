@@ -31,7 +31,7 @@ from numba import njit, prange
 from .bulk import _quad_forces
 from .cohesive import _cie_forces
 from .contact import (WALL_IDLE, _build_candidates, _dashpot_mid_step_works,
-                      _segment_contacts, _wall_contacts)
+                      _fill_pair_segments, _segment_contacts, _wall_contacts)
 
 STATUS_DONE = 0
 STATUS_GROW_PAIRS = 1
@@ -155,13 +155,14 @@ def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild, first_is_n
              cie_failure_step, cie_failure_mode, cie_released,
              cie_fracture_energy, cie_friction_energy, cie_elastic_energy, cie_damping_power,
              cie_damping_energy, cie_force, cie_block_start,
-             contact_nodes, node_tributary, node_size, node_body, node_origin, node_element,
-             node_seg_ptr, node_seg,
+             contact_nodes, contact_tributary, contact_size, contact_body, node_origin,
+             node_element, node_seg_ptr, node_seg_ends,
              edge_cie, cie_elements,
              seg_nodes, seg_element, seg_body, seg_size, seg_fan_ptr, seg_fan,
              active_segments,
              normal_penalty, tangential_penalty, friction, contact_damping, verlet_margin,
-             pair_node, pair_seg, pair_start, pair_count, pair_ft_old, pair_ft_new,
+             pair_node, pair_seg, pair_segment, pair_seg_size, pair_start, pair_count,
+             pair_ft_old, pair_ft_new,
              pair_force, pair_xi, pair_gap, pair_state, pair_energy, pair_dissipation,
              pair_dashpot_force, build_position, node_contact_dissipation,
              wall_point, wall_normal, wall_velocity, wall_displacement_step, wall_mode,
@@ -240,6 +241,8 @@ def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild, first_is_n
                 for col in range(pair_ft_old.shape[1]):
                     pair_ft_old[p, col] = pair_ft_new[p, col]
             pair_count[0] = count
+            _fill_pair_segments(count, pair_node, pair_seg, contact_body, seg_nodes, seg_element,
+                                seg_body, seg_size, pair_segment, pair_seg_size)
             for i in range(n_contact + 1):
                 pair_start[i] = 0
             for p in range(count):
@@ -296,14 +299,14 @@ def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild, first_is_n
                 contact_force[contact_nodes[i], 0] = 0.0
                 contact_force[contact_nodes[i], 1] = 0.0
             _segment_contacts(first, last, dt, position, velocity, mass, contact_nodes,
-                              node_tributary, node_size, node_body, node_seg_ptr, node_seg,
-                              pair_start, pair_seg, seg_nodes, seg_element, element_nodes,
-                              seg_body, seg_size, seg_fan_ptr, seg_fan, normal_penalty,
-                              tangential_penalty, friction, contact_damping, pair_ft_old,
-                              pair_ft_new, pair_force, pair_xi, pair_gap, pair_state,
-                              pair_energy, pair_dissipation, pair_dashpot_force)
+                              contact_tributary, contact_size, node_seg_ptr, node_seg_ends,
+                              pair_start, pair_seg, pair_segment, pair_seg_size, element_nodes,
+                              seg_fan_ptr, seg_fan, normal_penalty, tangential_penalty, friction,
+                              contact_damping, pair_ft_old, pair_ft_new, pair_force, pair_xi,
+                              pair_gap, pair_state, pair_energy, pair_dissipation,
+                              pair_dashpot_force)
             _wall_contacts(first, last, dt, position, velocity, mass, contact_nodes,
-                           node_tributary, node_size, wall_point, wall_normal, wall_velocity,
+                           contact_tributary, contact_size, wall_point, wall_normal, wall_velocity,
                            wall_friction, normal_penalty, tangential_penalty, contact_damping,
                            wall_ft_old, wall_ft_new, wall_node_force, wall_node_energy,
                            wall_node_dissipation, wall_node_dashpot_force, wall_node_state)
@@ -321,10 +324,9 @@ def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild, first_is_n
             for col in range(pair_ft_old.shape[1]):
                 pair_ft_old[p, col] = pair_ft_new[p, col]
             if pair_state[p] == 1:
-                s = pair_seg[p]
                 node = contact_nodes[pair_node[p]]
-                a = seg_nodes[s, 0]
-                b = seg_nodes[s, 1]
+                a = pair_segment[p, 0]
+                b = pair_segment[p, 1]
                 xi = pair_xi[p]
                 for d in range(2):
                     f = pair_force[p, d]
@@ -424,7 +426,7 @@ def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild, first_is_n
             first = b * BLOCK
             last = min(first + BLOCK, n_contact)
             _dashpot_mid_step_works(first, last, dt, position, velocity, velocity_previous,
-                                    contact_nodes, pair_start, pair_seg, seg_nodes, pair_xi,
+                                    contact_nodes, pair_start, pair_segment, pair_xi,
                                     pair_state, pair_dashpot_force, pair_dissipation,
                                     wall_normal, wall_velocity, wall_displacement_step,
                                     wall_node_dashpot_force, wall_node_dissipation,

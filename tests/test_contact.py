@@ -410,7 +410,8 @@ def shrink_pair_arrays(sim):
     """Cut the pair arrays down to the current pair count, so the next larger list must grow."""
     count = int(sim._pair_count[0])
     kept = {name: getattr(sim, name)[:count].copy()
-            for name in ("_pair_node", "_pair_seg", "_pair_ft_old")}
+            for name in ("_pair_node", "_pair_seg", "_pair_segment", "_pair_seg_size",
+                         "_pair_ft_old")}
     sim._pairs_capacity = 0
     sim._allocate_pairs(max(count, 1))
     for name, values in kept.items():
@@ -456,6 +457,31 @@ def test_pair_array_growth_mid_run_keeps_the_motion(growth_runs):
     for name in ("strain_energy", "contact_energy", "friction_energy", "damping_energy",
                  "kinetic_energy"):
         assert e_grown[name] == pytest.approx(e_full[name], rel=1e-12, abs=1e-15), name
+
+
+def test_pair_and_contact_node_rows_match_the_current_pair_list(growth_runs):
+    """The rows the narrow-phase kernels read instead of looking up segments and nodes (copied
+    at every build of the pair list: by the driver in these runs, whose pair list was rebuilt
+    and, in the second, grown mid-run) hold the data of each pair's segment and node."""
+    for sim in growth_runs:
+        count = int(sim._pair_count[0])
+        assert count > 0
+        seg = sim._pair_seg[:count]
+        node = sim._contact_nodes[sim._pair_node[:count]]
+        rows = sim._pair_segment[:count]
+        np.testing.assert_array_equal(rows[:, :2], sim.seg_nodes[seg])
+        np.testing.assert_array_equal(rows[:, 2], sim.seg_element[seg])
+        other_body = sim.seg_body[seg] != sim.node_body[node]
+        np.testing.assert_array_equal(
+            rows[:, 3], np.where(other_body, sim.seg_body[seg], -1 - sim.seg_element[seg]))
+        np.testing.assert_array_equal(sim._pair_seg_size[:count], sim.seg_size[seg])
+        nodes = sim._contact_nodes
+        np.testing.assert_array_equal(sim._contact_tributary, sim.node_tributary[nodes])
+        np.testing.assert_array_equal(sim._contact_size, sim.node_size[nodes])
+        np.testing.assert_array_equal(sim._contact_body, sim.node_body[nodes])
+        for i in range(len(nodes)):
+            ends = sim._node_seg_ends[sim._node_seg_ptr[i]:sim._node_seg_ptr[i + 1]]
+            assert len(ends) > 0 and np.all(np.any(ends == nodes[i], axis=1))
 
 
 def test_pair_array_growth_mid_run_keeps_the_ledger(growth_runs):

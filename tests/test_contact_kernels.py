@@ -3,11 +3,29 @@
 import numpy as np
 import pytest
 
-from fdem_core.contact import (WALL_HOLDS, _dashpot_mid_step_works, _segment_contacts,
-                               _wall_contacts)
+from fdem_core.contact import (PAIR_SEGMENT_COLUMNS, WALL_HOLDS, _dashpot_mid_step_works,
+                               _fill_pair_segments, _segment_contacts, _wall_contacts)
 
 KN, KT = 2e10, 1e10  # alpha E (Pa)
 MU, ZETA, DT = 0.4, 0.2, 1e-7
+
+
+def _segment_kernel(first, last, dt, position, velocity, mass, contact_nodes, node_tributary,
+                    node_size, node_body, node_seg_ptr, node_seg, pair_start, pair_seg, seg_nodes,
+                    seg_element, element_nodes, seg_body, seg_size, seg_fan_ptr, seg_fan, *rest):
+    """``_segment_contacts`` on node- and segment-indexed input, laid out as the model lays it
+    out for the kernel (rows per contact node, per pair: ``Simulation._refresh_contact_surfaces``
+    and :func:`fdem_core.contact._fill_pair_segments`)."""
+    count = len(pair_seg)
+    pair_node = np.repeat(np.arange(len(contact_nodes)), np.diff(pair_start))
+    pair_segment = np.full((count, PAIR_SEGMENT_COLUMNS), -99, dtype=np.int64)
+    pair_seg_size = np.full(count, np.nan)
+    _fill_pair_segments(count, pair_node, pair_seg, node_body[contact_nodes], seg_nodes,
+                        seg_element, seg_body, seg_size, pair_segment, pair_seg_size)
+    _segment_contacts(first, last, dt, position, velocity, mass, contact_nodes,
+                      node_tributary[contact_nodes], node_size[contact_nodes], node_seg_ptr,
+                      seg_nodes[node_seg], pair_start, pair_seg, pair_segment, pair_seg_size,
+                      element_nodes, seg_fan_ptr, seg_fan, *rest)
 
 
 def _reference_force(gap, gap_rate, slide_rate, ft_old, length, h, mass, mu, half):
@@ -191,7 +209,7 @@ def test_segment_contact_matches_reference():
         state = np.zeros(4, dtype=np.int8)
         energy = np.zeros(4)
         dissipation = np.zeros((4, 2))
-        _segment_contacts(0, 1, DT, position, velocity, mass, contact_nodes, tributary, size,
+        _segment_kernel(0, 1, DT, position, velocity, mass, contact_nodes, tributary, size,
                          node_body, node_seg_ptr, node_seg, pair_start, pair_seg, seg_nodes,
                          seg_element,
                          element_nodes, seg_body, seg_size, np.zeros(7, dtype=np.int64),
@@ -291,7 +309,7 @@ def _one_node_in_a_square(slave, velocity_slave, outward, held_on=None, held_len
     out = dict(new=np.zeros((4, 3)), force=np.zeros((4, 2)), xi=np.zeros(4), gap=np.zeros(4),
                state=np.zeros(4, dtype=np.int8), energy=np.zeros(4),
                dissipation=np.zeros((4, 2)))
-    _segment_contacts(0, 1, DT, position, velocity, mass, np.array([4], dtype=np.int64),
+    _segment_kernel(0, 1, DT, position, velocity, mass, np.array([4], dtype=np.int64),
                       tributary, size, node_body, np.array([0, 2], dtype=np.int64),
                      np.array([4, 5], dtype=np.int64), np.array([0, 4], dtype=np.int64),
                      np.arange(4, dtype=np.int64), seg_nodes, seg_element, element_nodes,
@@ -336,7 +354,7 @@ def _square_kernel(position, history, out, friction=0.0, damping=0.0):
     """Segment kernel for slave node 4 (its surface: segments 4 and 5, to nodes 5 and 6)
     against the four faces of the unit-mm square of nodes 0-3, at rest; fills ``out``."""
     h = 1e-3
-    _segment_contacts(0, 1, DT, position, np.zeros((7, 2)), np.full(7, 1e-3),
+    _segment_kernel(0, 1, DT, position, np.zeros((7, 2)), np.full(7, 1e-3),
                      np.array([4], dtype=np.int64), np.full(7, h), np.full(7, h),
                      np.array([0, 0, 0, 0, 1, 1, 1], dtype=np.int64),
                      np.array([0, 2], dtype=np.int64), np.array([4, 5], dtype=np.int64),
@@ -441,7 +459,8 @@ def test_dashpot_work_is_completed_at_the_mean_velocity():
     position = np.array([[0.0, 0.0], [1e-3, 0.0], [0.4e-3, -1e-7]])  # segment 0-1, slave 2
     before = rng.normal(0, 0.1, (3, 2))
     after = rng.normal(0, 0.1, (3, 2))
-    seg_nodes = np.array([[0, 1]], dtype=np.int64)
+    # the pair's segment: ends 0 and 1, element 0, master body 1
+    pair_segment = np.array([[0, 1, 0, 1]], dtype=np.int64)
     xi, force = 0.4, 3.7
     normal = np.array([0.0, -1.0])  # (ty, -tx) of a segment along +x
     wall_normal = np.array([[0.0, 1.0]])
@@ -451,8 +470,8 @@ def test_dashpot_work_is_completed_at_the_mean_velocity():
     node_dissipation = np.full((3, 2), 0.125)
     _dashpot_mid_step_works(
         0, 1, DT, position, after, before, np.array([2], dtype=np.int64),
-        np.array([0, 1], dtype=np.int64), np.array([0], dtype=np.int64), seg_nodes,
-        np.array([xi]), np.array([1], dtype=np.int8), np.array([force]), dissipation,
+        np.array([0, 1], dtype=np.int64), pair_segment, np.array([xi]),
+        np.array([1], dtype=np.int8), np.array([force]), dissipation,
         wall_normal, wall_after, wall_before * DT, np.array([[2 * force]]), wall_dissipation,
         np.array([WALL_HOLDS], dtype=np.int8), node_dissipation)
     added = node_dissipation[2, 1] - 0.125
@@ -502,7 +521,7 @@ def _node_under_a_joint(master, elements, slave, fans, held_on=None):
     out = dict(new=np.zeros((2, 3)), force=np.zeros((2, 2)), xi=np.zeros(2), gap=np.zeros(2),
                state=np.zeros(2, dtype=np.int8), energy=np.zeros(2),
                dissipation=np.zeros((2, 2)))
-    _segment_contacts(0, 1, DT, position, np.zeros((n, 2)), np.full(n, 1e-3),
+    _segment_kernel(0, 1, DT, position, np.zeros((n, 2)), np.full(n, 1e-3),
                      np.array([k], dtype=np.int64), np.full(n, h), np.full(n, h), node_body,
                      np.array([0, 2], dtype=np.int64), np.array([2, 3], dtype=np.int64),
                      np.array([0, 2], dtype=np.int64), np.arange(2, dtype=np.int64), seg_nodes,
