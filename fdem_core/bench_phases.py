@@ -43,7 +43,8 @@ __all__ = ["phase_times"]
 @njit(parallel=True, cache=True)
 def _bulk_phase(repeats, position, velocity, element_nodes, shape_gradient, element_area,
                 hourglass_vector, lame_lambda, shear_modulus, hourglass_coefficient, beta,
-                element_force, element_stress, element_strain_energy, element_damping_power):
+                element_force, element_stress, element_strain_energy, element_damping_power,
+                element_damping_energy, dt):
     for _ in range(repeats):
         n_elements = element_nodes.shape[0]
         for b in prange((n_elements + BLOCK - 1) // BLOCK):
@@ -52,14 +53,16 @@ def _bulk_phase(repeats, position, velocity, element_nodes, shape_gradient, elem
             _quad_forces(first, last, position, velocity, element_nodes, shape_gradient,
                          element_area, hourglass_vector, lame_lambda, shear_modulus,
                          hourglass_coefficient, beta, element_force, element_stress,
-                         element_strain_energy, element_damping_power, False)
+                         element_strain_energy, element_damping_power, element_damping_energy,
+                         dt, False)
 
 
 @njit(parallel=True, cache=True)
 def _bulk_and_cohesive_phase(repeats, step, position, velocity, element_nodes, shape_gradient,
                              element_area, hourglass_vector, lame_lambda, shear_modulus,
                              hourglass_coefficient, element_force, element_stress,
-                             element_strain_energy, element_damping_power, cie_block_start,
+                             element_strain_energy, element_damping_power,
+                             element_damping_energy, dt, cie_block_start,
                              cie_nodes, cie_weight, kn0, ks0,
                              tensile_strength, cohesion, tan_phi, g1, g2, mixed_law,
                              mixed_exponent, friction, beta, release_fraction,
@@ -67,7 +70,7 @@ def _bulk_and_cohesive_phase(repeats, step, position, velocity, element_nodes, s
                              point_dm_max, point_slip, point_traction, point_separation,
                              point_released, cie_failure_step, cie_failure_mode, cie_released,
                              cie_fracture_energy, cie_friction_energy, cie_elastic_energy,
-                             cie_damping_power, cie_force):
+                             cie_damping_power, cie_damping_energy, cie_force):
     for _ in range(repeats):
         n_elements = element_nodes.shape[0]
         for b in prange((n_elements + BLOCK - 1) // BLOCK):
@@ -76,7 +79,8 @@ def _bulk_and_cohesive_phase(repeats, step, position, velocity, element_nodes, s
             _quad_forces(first, last, position, velocity, element_nodes, shape_gradient,
                          element_area, hourglass_vector, lame_lambda, shear_modulus,
                          hourglass_coefficient, beta, element_force, element_stress,
-                         element_strain_energy, element_damping_power, False)
+                         element_strain_energy, element_damping_power, element_damping_energy,
+                         dt, False)
             first = cie_block_start[b]
             last = cie_block_start[b + 1]
             _cie_forces(first, last, step, position, velocity, cie_nodes, cie_weight, kn0, ks0,
@@ -86,7 +90,7 @@ def _bulk_and_cohesive_phase(repeats, step, position, velocity, element_nodes, s
                         point_dm_max, point_slip, point_traction, point_separation,
                         point_released, cie_failure_step, cie_failure_mode, cie_released,
                         cie_fracture_energy, cie_friction_energy, cie_elastic_energy,
-                        cie_damping_power, cie_force, False)
+                        cie_damping_power, cie_damping_energy, dt, cie_force, False)
 
 
 @njit(parallel=True, cache=True)
@@ -183,14 +187,15 @@ def phase_times(sim, repeats: int = 20) -> dict:
                  sim.element_area, sim.hourglass_vector, sim.element_lame_lambda,
                  sim.element_shear_modulus, sim.solver.hourglass_coefficient, sim.damping_beta,
                  scratch_force, sim.element_stress.copy(), sim.element_strain_energy.copy(),
-                 sim._element_damping_power.copy())
+                 sim._element_damping_power.copy(), sim._element_damping_energy.copy(), sim.dt)
     st = copy.deepcopy(sim.cie_state)
     both_args = (
         sim.step, sim.position, sim.velocity,
         sim.mesh.element_nodes, sim.shape_gradient, sim.element_area, sim.hourglass_vector,
         sim.element_lame_lambda, sim.element_shear_modulus, sim.solver.hourglass_coefficient,
         scratch_force, sim.element_stress.copy(), sim.element_strain_energy.copy(),
-        sim._element_damping_power.copy(), sim._cie_block_start, sim.mesh.cie_nodes,
+        sim._element_damping_power.copy(), sim._element_damping_energy.copy(), sim.dt,
+        sim._cie_block_start, sim.mesh.cie_nodes,
         sim.cie_weight, sim.kn0, sim.ks0, law.tensile_strength, law.cohesion, tan_phi,
         law.fracture_energy_mode_1, law.fracture_energy_mode_2,
         _MIXED_LAW_CODE[law.mixed_mode_law], law.mixed_mode_exponent, sim.contact.friction,
@@ -198,7 +203,8 @@ def phase_times(sim, repeats: int = 20) -> dict:
         st.point_dm0, st.point_teff0, st.point_dmf, st.point_dm_max, st.point_slip,
         st.point_traction, st.point_separation, st.point_released, st.cie_failure_step,
         st.cie_failure_mode, st.cie_released, st.cie_fracture_energy, st.cie_friction_energy,
-        st.cie_elastic_energy, st.cie_damping_power, st.cie_force)
+        st.cie_elastic_energy, st.cie_damping_power, sim._cie_damping_energy.copy(),
+        st.cie_force)
     # The CIEs' share is a difference of two timings: they take turns, and the least disturbed
     # round of each is used, so that other work on the machine does not land in one of them.
     rounds = 4

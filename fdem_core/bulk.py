@@ -104,16 +104,17 @@ def _quad_geometry(reference_position, element_nodes, shape_gradient, element_ar
 def _quad_forces(first, last, position, velocity, element_nodes, shape_gradient, element_area,
                  hourglass_vector, lame_lambda, shear_modulus, hourglass_coefficient,
                  damping_beta, element_force, element_stress, element_strain_energy,
-                 element_damping_power, record):
+                 element_damping_power, element_damping_energy, dt, record):
     """Internal force, Cauchy stress, strain energy and damping power of elements ``first`` to
     ``last - 1``.
 
-    Writes ``element_force[e]`` (4, 2) N/m and ``element_damping_power[e]`` W/m of those
-    elements and, when ``record``, ``element_stress[e]`` (xx, yy, xy) Pa and
-    ``element_strain_energy[e]`` J/m, and nothing else; ``lame_lambda`` and ``shear_modulus``
+    Writes ``element_force[e]`` (4, 2) N/m of those elements, adds the damping power times
+    ``dt`` (s) to ``element_damping_energy[e]`` (J/m) and, when ``record``, writes
+    ``element_stress[e]`` (xx, yy, xy) Pa, ``element_strain_energy[e]`` J/m and
+    ``element_damping_power[e]`` W/m, and nothing else; ``lame_lambda`` and ``shear_modulus``
     are per element (n_elements,) Pa. The time-step driver records only in the last step of a
-    call, the only one whose stresses and energies anyone reads, and so writes 32 bytes less
-    per element in every other step (and skips the Cauchy stress).
+    call, the only one whose stresses, energies and powers anyone reads, and so writes 40 bytes
+    less per element in every other step (and skips the Cauchy stress).
     Plain (not parallel) so that the driver can call it on blocks of elements inside its
     ``prange`` loop (one call per block: a call costs more than an element).
     """
@@ -221,8 +222,11 @@ def _quad_forces(first, last, position, velocity, element_nodes, shape_gradient,
 
         # sum_a f_damp_a . v_a, in closed form: A0 S_d : Edot + beta k_hg |qdot|^2. The closed form
         # is non-negative by construction for a positive-definite elasticity tensor.
-        element_damping_power[e] = (area * (sd00 * ed00 + sd11 * ed11 + 2.0 * sd01 * ed01)
-                                    + damping_beta * hourglass_stiffness * (qd0 * qd0 + qd1 * qd1))
+        damping_power = (area * (sd00 * ed00 + sd11 * ed11 + 2.0 * sd01 * ed01)
+                         + damping_beta * hourglass_stiffness * (qd0 * qd0 + qd1 * qd1))
+        element_damping_energy[e] += damping_power * dt
+        if record:
+            element_damping_power[e] = damping_power
 
 
 @njit(cache=True)
@@ -236,7 +240,7 @@ def _quad_forces_serial(position, velocity, element_nodes, shape_gradient, eleme
                  hourglass_vector, np.full(n_elements, lame_lambda),
                  np.full(n_elements, shear_modulus), hourglass_coefficient, damping_beta,
                  element_force, element_stress, element_strain_energy, element_damping_power,
-                 True)
+                 np.zeros(n_elements), 0.0, True)
 
 
 @njit(cache=True)

@@ -321,6 +321,16 @@ def _traction_separation(delta_n, delta_s, delta_n_old, delta_s_old, traction_n_
 
 
 @njit(cache=True)
+def _changes_surfaces(c, step, cie_failure_step, cie_released, point_released):
+    """1 if CIE ``c`` changes the contact surfaces after step ``step``, else 0: it failed in
+    this step, or is released (1: not yet handed to contact, whole or at one point)."""
+    if (cie_failure_step[c] == step or cie_released[c] == 1
+            or point_released[c, 0] == 1 or point_released[c, 1] == 1):
+        return 1
+    return 0
+
+
+@njit(cache=True)
 def _cie_forces(first, last, step, position, velocity, cie_nodes, cie_weight, kn0, ks0,
                 tensile_strength, cohesion, tan_friction_angle, fracture_energy_1,
                 fracture_energy_2, mixed_law, mixed_exponent, friction, damping_beta,
@@ -329,7 +339,7 @@ def _cie_forces(first, last, step, position, velocity, cie_nodes, cie_weight, kn
                 point_slip, point_traction, point_separation, point_released,
                 cie_failure_step, cie_failure_mode, cie_released,
                 cie_fracture_energy, cie_friction_energy, cie_elastic_energy, cie_damping_power,
-                cie_force, record):
+                cie_damping_energy, dt, cie_force, record):
     """Internal nodal forces and state update of CIEs ``first`` to ``last - 1`` for one step.
 
     Writes only slots ``first:last`` of every state/output array, so the driver can run blocks
@@ -361,15 +371,26 @@ def _cie_forces(first, last, step, position, velocity, cie_nodes, cie_weight, kn
         A failed CIE is released once ``|ds|`` or ``dn`` exceeds this fraction of ``L0``.
     point_* , cie_* : state arrays
         See :class:`CohesiveState`; updated in place.
+    cie_damping_energy : (n_cie,) float64
+        Damping energy (J/m), to which each CIE's damping power times ``dt`` (s) is added.
     cie_force : (n_cie, 4, 2) float64
         Output: internal force (N/m) on each corner, in the order of ``cie_nodes``.
     record : bool
-        Write the tractions and the stored energy of the CIEs whose points are both intact and
-        below the initiation surface (most CIEs, most steps). Their traction is ``k delta`` of
-        the stored separation, which this kernel reads in place of a traction it did not store;
-        the time-step driver records only in the last step of a call, the only one whose
-        tractions and energies anyone reads.
+        Write the tractions, the stored energy and the damping power of the CIEs whose points
+        are both intact and below the initiation surface (most CIEs, most steps). Their traction
+        is ``k delta`` of the stored separation, which this kernel reads in place of a traction
+        it did not store; the time-step driver records only in the last step of a call, the
+        only one whose tractions, energies and powers anyone reads.
+
+    Returns
+    -------
+    int
+        How many of these CIEs change the contact surfaces (:func:`_changes_surfaces`): they
+        failed or were released, whole or at a point, in this step (or were released before
+        and not yet handed to contact). Counted here, where their state is in cache; the
+        intact CIEs, which cannot, are not even looked at.
     """
+    n_changed = 0
     for c in range(first, last):
         if cie_released[c] != 0:
             # the faces now interact by contact only
@@ -378,6 +399,9 @@ def _cie_forces(first, last, step, position, velocity, cie_nodes, cie_weight, kn
                 cie_force[c, corner, 1] = 0.0
             cie_elastic_energy[c] = 0.0
             cie_damping_power[c] = 0.0
+            cie_damping_energy[c] += 0.0 * dt
+            n_changed += _changes_surfaces(c, step, cie_failure_step, cie_released,
+                                           point_released)
             continue
 
         weight = cie_weight[c]
@@ -457,8 +481,11 @@ def _cie_forces(first, last, step, position, velocity, cie_nodes, cie_weight, kn
                 damps0 = damping_beta * k_s * rs0
                 dampn1 = damping_beta * k_n * rn1
                 damps1 = damping_beta * k_s * rs1
-                cie_damping_power[c] = (weight * (dampn0 * rn0 + damps0 * rs0)
-                                        + weight * (dampn1 * rn1 + damps1 * rs1))
+                damping_power = (weight * (dampn0 * rn0 + damps0 * rs0)
+                                 + weight * (dampn1 * rn1 + damps1 * rs1))
+                cie_damping_energy[c] += damping_power * dt
+                if record:
+                    cie_damping_power[c] = damping_power
                 fx0 = weight * ((tn0 + dampn0) * nx + (ts0 + damps0) * tx)
                 fy0 = weight * ((tn0 + dampn0) * ny + (ts0 + damps0) * ty)
                 fx1 = weight * ((tn1 + dampn1) * nx + (ts1 + damps1) * tx)
@@ -613,12 +640,15 @@ def _cie_forces(first, last, step, position, velocity, cie_nodes, cie_weight, kn
                                                 - (fracture_0 + fracture_1))
             cie_elastic_energy[c] = 0.0
             cie_damping_power[c] = 0.0
+            cie_damping_energy[c] += 0.0 * dt
             for corner in range(4):
                 cie_force[c, corner, 0] = 0.0
                 cie_force[c, corner, 1] = 0.0
             for k in range(2):
                 point_traction[c, k, 0] = 0.0
                 point_traction[c, k, 1] = 0.0
+            n_changed += _changes_surfaces(c, step, cie_failure_step, cie_released,
+                                           point_released)
             continue
 
         # A fully damaged point whose faces have moved apart by the release distance while the other
@@ -647,6 +677,7 @@ def _cie_forces(first, last, step, position, velocity, cie_nodes, cie_weight, kn
             cie_friction_energy[c] += weight * (friction_0 + friction_1)
         cie_elastic_energy[c] = weight * (psi_0 + psi_1)
         cie_damping_power[c] = damping_power
+        cie_damping_energy[c] += damping_power * dt
         # f_int = dpsi/dx: +F on face B, -F on face A; corners (a0, a1, b1, b0)
         cie_force[c, 0, 0] = -force_x0
         cie_force[c, 0, 1] = -force_y0
@@ -656,6 +687,8 @@ def _cie_forces(first, last, step, position, velocity, cie_nodes, cie_weight, kn
         cie_force[c, 1, 1] = -force_y1
         cie_force[c, 2, 0] = force_x1
         cie_force[c, 2, 1] = force_y1
+        n_changed += _changes_surfaces(c, step, cie_failure_step, cie_released, point_released)
+    return n_changed
 
 
 @njit(cache=True)
@@ -677,7 +710,7 @@ def _cohesive_forces_serial(step, position, velocity, cie_nodes, cie_weight, kn0
                 point_dm_max, point_slip, point_traction, point_separation,
                 point_released, cie_failure_step, cie_failure_mode, cie_released,
                 cie_fracture_energy, cie_friction_energy, cie_elastic_energy,
-                cie_damping_power, cie_force, True)
+                cie_damping_power, np.zeros(cie_nodes.shape[0]), 0.0, cie_force, True)
 
 
 @njit(cache=True)

@@ -262,27 +262,20 @@ def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild, first_is_n
                          element_area, hourglass_vector, element_lame_lambda,
                          element_shear_modulus, hourglass_coefficient, bulk_damping_beta,
                          element_force, element_stress, element_strain_energy,
-                         element_damping_power, record)
-            for e in range(first, last):
-                element_damping_energy[e] += element_damping_power[e] * dt
+                         element_damping_power, element_damping_energy, dt, record)
             cie_first = cie_block_start[b]
             cie_last = cie_block_start[b + 1]
-            _cie_forces(cie_first, cie_last, step, position, velocity, cie_nodes, cie_weight,
-                        kn0, ks0, tensile_strength, cohesion, tan_friction_angle, fracture_energy_1,
-                        fracture_energy_2, mixed_law, mixed_exponent, cie_friction,
-                        cie_damping_beta, release_fraction,
-                        point_initiated, point_damage, point_dm0, point_teff0, point_dmf,
-                        point_dm_max, point_slip, point_traction, point_separation,
-                        point_released, cie_failure_step, cie_failure_mode, cie_released,
-                        cie_fracture_energy, cie_friction_energy, cie_elastic_energy,
-                        cie_damping_power, cie_force, record)
-            for c in range(cie_first, cie_last):
-                cie_damping_energy[c] += cie_damping_power[c] * dt
-                # A CIE that failed or was released (whole or at one point) in this step
-                # changes the contact surfaces (counted here, while its state is in cache).
-                if (cie_failure_step[c] == step or cie_released[c] == 1
-                        or point_released[c, 0] == 1 or point_released[c, 1] == 1):
-                    n_changed += 1
+            # (counts the CIEs that failed or were released in this step: they change the
+            # contact surfaces)
+            n_changed += _cie_forces(
+                cie_first, cie_last, step, position, velocity, cie_nodes, cie_weight, kn0, ks0,
+                tensile_strength, cohesion, tan_friction_angle, fracture_energy_1,
+                fracture_energy_2, mixed_law, mixed_exponent, cie_friction, cie_damping_beta,
+                release_fraction, point_initiated, point_damage, point_dm0, point_teff0,
+                point_dmf, point_dm_max, point_slip, point_traction, point_separation,
+                point_released, cie_failure_step, cie_failure_mode, cie_released,
+                cie_fracture_energy, cie_friction_energy, cie_elastic_energy, cie_damping_power,
+                cie_damping_energy, dt, cie_force, record)
         for b in prange((n_nodes + BLOCK - 1) // BLOCK):
             first = b * BLOCK
             last = min(first + BLOCK, n_nodes)
@@ -315,14 +308,16 @@ def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild, first_is_n
                 for p in range(pair_start[i], pair_start[i + 1]):
                     node_contact_dissipation[node, 0] += pair_dissipation[p, 0]
                     node_contact_dissipation[node, 1] += pair_dissipation[p, 1]
+                    # the new history of the node's pairs, read in the next step (each pair
+                    # is one node's: copied here, in parallel, once the kernel is done with it)
+                    for col in range(pair_ft_old.shape[1]):
+                        pair_ft_old[p, col] = pair_ft_new[p, col]
                 if wall_node_state[i] == WALL_IDLE:
                     continue  # its wall results are all zero (most nodes)
                 for w in range(n_walls):
                     node_contact_dissipation[node, 0] += wall_node_dissipation[i, w, 0]
                     node_contact_dissipation[node, 1] += wall_node_dissipation[i, w, 1]
         for p in range(max(pair_count[0], 0)):
-            for col in range(pair_ft_old.shape[1]):
-                pair_ft_old[p, col] = pair_ft_new[p, col]
             if pair_state[p] == 1:
                 node = contact_nodes[pair_node[p]]
                 a = pair_segment[p, 0]

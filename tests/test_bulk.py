@@ -186,12 +186,13 @@ def test_kernel_in_prange_driver_is_bit_identical_to_serial():
 
     @njit(parallel=True)
     def parallel_driver(position, velocity, elements, B, area, gamma, lam, mu, c_hg, beta,
-                        force, stress, energy, power):
+                        force, stress, energy, power, damping_energy, dt):
         # blocks of 5 elements (not a divisor of the element count: a short last block)
         n_blocks = (elements.shape[0] + 4) // 5
         for b in prange(n_blocks):
             _quad_forces(5 * b, min(5 * b + 5, elements.shape[0]), position, velocity, elements,
-                         B, area, gamma, lam, mu, c_hg, beta, force, stress, energy, power, True)
+                         B, area, gamma, lam, mu, c_hg, beta, force, stress, energy, power,
+                         damping_energy, dt, True)
 
     rng = np.random.default_rng(20)
     X, elements, h = structured_mesh(6, 1.0e-2, jitter=0.2, rng=rng)
@@ -202,10 +203,14 @@ def test_kernel_in_prange_driver_is_bit_identical_to_serial():
     m = len(elements)
     parallel = (np.empty((m, 4, 2)), np.empty((m, 3)), np.empty(m), np.empty(m))
     assert m % 5 != 0
+    damping_energy = np.full(m, 0.5)
+    dt = 1e-7
     parallel_driver(x, v, elements, *geometry, np.full(m, LAME_LAMBDA), np.full(m, SHEAR_MODULUS),
-                    0.7, 1e-6, *parallel)
+                    0.7, 1e-6, *parallel, damping_energy, dt)
     for a, b in zip(serial, parallel, strict=True):
         assert np.array_equal(a, b)
+    # the damping power times the step, added to the driver's damping energy in the kernel
+    assert np.array_equal(damping_energy, 0.5 + serial[3] * dt)
 
 
 # --------------------------------------------------------------------------------------------

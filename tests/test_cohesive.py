@@ -459,14 +459,18 @@ def test_cie_sliding_under_compression_dissipates_coulomb_work():
 
 @njit(parallel=True)
 def _parallel_cohesive_forces(step, position, velocity, nodes, weight, kn0, ks0, p0, p1, p2,
-                              p3, p4, p5, p6, p7, p8, p9, s):
-    # blocks of 5 CIEs (not a divisor of the CIE count: a short last block)
+                              p3, p4, p5, p6, p7, p8, p9, s, damping_energy, dt):
+    # blocks of 5 CIEs (not a divisor of the CIE count: a short last block); returns the
+    # CIEs that change the contact surfaces, as the driver counts them
     n_cie = nodes.shape[0]
+    changed = 0
     for b in prange((n_cie + 4) // 5):
-        _cie_forces(5 * b, min(5 * b + 5, n_cie), step, position, velocity, nodes, weight, kn0,
-                    ks0, p0, p1, p2, p3, p4, p5, p6, p7, p8, p9, s[0], s[1], s[2], s[3], s[4],
-                    s[5], s[6], s[7], s[8], s[9], s[10], s[11], s[12], s[13], s[14], s[15],
-                    s[16], s[17], True)
+        changed += _cie_forces(5 * b, min(5 * b + 5, n_cie), step, position, velocity, nodes,
+                               weight, kn0, ks0, p0, p1, p2, p3, p4, p5, p6, p7, p8, p9, s[0],
+                               s[1], s[2], s[3], s[4], s[5], s[6], s[7], s[8], s[9], s[10],
+                               s[11], s[12], s[13], s[14], s[15], s[16], damping_energy, dt,
+                               s[17], True)
+    return changed
 
 
 def state_arrays(state):
@@ -481,6 +485,10 @@ def test_kernel_in_prange_loop_matches_serial_bit_for_bit():
     thread_counts = sorted({1, numba.config.NUMBA_NUM_THREADS})
     serial = CohesiveState.empty(n_cie)
     parallel = {n: CohesiveState.empty(n_cie) for n in thread_counts}
+    energy = {n: np.zeros(n_cie) for n in thread_counts}
+    serial_energy = np.zeros(n_cie)
+    dt = 1e-7
+    counted = 0
     b_nodes = nodes[:, 2:].ravel()
     direction = rng.standard_normal((b_nodes.size, 2))
     direction /= np.linalg.norm(direction, axis=1)[:, None]
@@ -491,19 +499,32 @@ def test_kernel_in_prange_loop_matches_serial_bit_for_bit():
             x = position.copy()
             x[b_nodes] += 1e-8 * step ** 2 * direction
             cohesive_forces(x, velocity, nodes, weight, kn0, ks0, law, serial, step)
+            serial_energy += serial.cie_damping_power * dt
+            # the CIEs that fail or are released in this step (or were released, whole or at
+            # a point, and not yet handed to contact: they stay 1 in this test)
+            expected = np.count_nonzero((serial.cie_failure_step == step)
+                                        | (serial.cie_released == 1)
+                                        | np.any(serial.point_released == 1, axis=1))
             for n_threads, state in parallel.items():
                 numba.set_num_threads(n_threads)
-                _parallel_cohesive_forces(step, x, velocity, nodes, weight, kn0, ks0,
-                                          *law.kernel_arguments(), state_arrays(state))
+                changed = _parallel_cohesive_forces(step, x, velocity, nodes, weight, kn0, ks0,
+                                                    *law.kernel_arguments(), state_arrays(state),
+                                                    energy[n_threads], dt)
+                assert changed == expected, (step, n_threads)
+            counted += expected
     finally:
         numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
     assert {1, 2} <= set(serial.cie_failure_mode.tolist())
     assert np.any(serial.cie_failure_step >= 0)
     assert np.any((serial.point_damage > 0) & (serial.point_damage < 1))
-    for state in parallel.values():
+    assert counted > 0  # CIEs failed (no release here: the faces do not separate that far)
+    for n_threads, state in parallel.items():
         for name in serial.__dataclass_fields__:
             np.testing.assert_array_equal(getattr(state, name), getattr(serial, name),
                                           err_msg=name)
+        # the damping power of each step, integrated in the kernel (the driver's damping energy)
+        assert np.any(energy[n_threads] > 0)
+        np.testing.assert_array_equal(energy[n_threads], serial_energy)
 
 
 def test_wrappers_check_arguments():
