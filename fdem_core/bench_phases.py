@@ -112,7 +112,8 @@ def _narrow_phase(repeats, dt, position, velocity, mass, contact_nodes, contact_
                   pair_seg_size, element_nodes, seg_fan_ptr, seg_fan, normal_penalty,
                   tangential_penalty, friction, contact_damping, pair_ft_old, pair_ft_new,
                   pair_force, pair_xi, pair_gap, pair_state, pair_energy, pair_dissipation,
-                  pair_dashpot_force, wall_point, wall_normal, wall_velocity, wall_friction,
+                  pair_dashpot_force, build_position, verlet_margin, wall_point, wall_normal,
+                  wall_velocity, wall_friction,
                   wall_ft_old, wall_ft_new, wall_node_force, wall_node_energy,
                   wall_node_dissipation, wall_node_dashpot_force, wall_node_state):
     for _ in range(repeats):
@@ -128,7 +129,8 @@ def _narrow_phase(repeats, dt, position, velocity, mass, contact_nodes, contact_
                               pair_gap, pair_state, pair_energy, pair_dissipation,
                               pair_dashpot_force)
             _wall_contacts(first, last, dt, position, velocity, mass, contact_nodes,
-                           contact_tributary, contact_size, wall_point, wall_normal, wall_velocity,
+                           contact_tributary, contact_size, build_position, verlet_margin,
+                           wall_point, wall_normal, wall_velocity,
                            wall_friction, normal_penalty, tangential_penalty, contact_damping,
                            wall_ft_old, wall_ft_new, wall_node_force, wall_node_energy,
                            wall_node_dissipation, wall_node_dashpot_force, wall_node_state)
@@ -232,7 +234,8 @@ def phase_times(sim, repeats: int = 20) -> dict:
         sim.contact.friction, sim.contact.damping_ratio, sim._pair_ft_old.copy(),
         np.zeros_like(sim._pair_ft_old), np.zeros((capacity, 2)), np.zeros(capacity),
         np.zeros(capacity), np.zeros(capacity, dtype=np.int8), np.zeros(capacity),
-        np.zeros((capacity, 2)), np.zeros(capacity), sim.wall_point, sim.wall_normal,
+        np.zeros((capacity, 2)), np.zeros(capacity), sim._build_position, sim._verlet_margin,
+        sim.wall_point, sim.wall_normal,
         sim.wall_velocity, sim.wall_friction, sim._wall_ft_old.copy(),
         np.zeros_like(sim._wall_ft_new), np.zeros_like(sim._wall_node_force),
         np.zeros_like(sim._wall_node_energy), np.zeros_like(sim._wall_node_dissipation),

@@ -595,10 +595,10 @@ def _segment_contacts(first, last, dt, position, velocity, mass, contact_nodes,
 
 @njit(cache=True)
 def _wall_contacts(first, last, dt, position, velocity, mass, contact_nodes, contact_tributary,
-                   contact_size, wall_point, wall_normal, wall_velocity, wall_friction,
-                   normal_penalty, tangential_penalty, damping_ratio, wall_ft_old, wall_ft_new,
-                   wall_node_force, wall_node_energy, wall_node_dissipation,
-                   wall_node_dashpot_force, wall_node_state):
+                   contact_size, build_position, verlet_margin, wall_point, wall_normal,
+                   wall_velocity, wall_friction, normal_penalty, tangential_penalty,
+                   damping_ratio, wall_ft_old, wall_ft_new, wall_node_force, wall_node_energy,
+                   wall_node_dissipation, wall_node_dashpot_force, wall_node_state):
     """Contact of contact nodes ``first <= i < last`` with every rigid wall (a half-plane).
 
     A wall is the line through ``wall_point[w]`` with unit normal ``wall_normal[w]`` pointing
@@ -614,8 +614,24 @@ def _wall_contacts(first, last, dt, position, velocity, mass, contact_nodes, con
     when it has a non-zero output or history, else ``WALL_RELEASED`` (2), which the driver
     still copies to ``wall_ft_old`` and which is idle from the next step on. Any node may be
     set to 1 (a refresh does): it is then computed. Skipping leaves every result as it was.
+
+    ``build_position`` (n_contact, 2): each contact node's position when the pair list was
+    built, from which it has moved by at most half of ``verlet_margin`` (m; the driver's
+    Verlet check rebuilds otherwise). A node not holding a wall contact whose build position
+    is farther than ``verlet_margin`` from every wall penetrates none, which is decided from
+    that compact array without reading its current position (a cache miss for most nodes).
     """
     for i in range(first, last):
+        if wall_node_state[i] != WALL_HOLDS:
+            near = False
+            for w in range(wall_point.shape[0]):
+                if ((build_position[i, 0] - wall_point[w, 0]) * wall_normal[w, 0]
+                        + (build_position[i, 1] - wall_point[w, 1]) * wall_normal[w, 1]
+                        < verlet_margin):
+                    near = True
+            if not near:
+                wall_node_state[i] = WALL_IDLE
+                continue
         node = contact_nodes[i]
         if wall_node_state[i] != WALL_HOLDS:
             penetrates = False

@@ -299,7 +299,8 @@ def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild, first_is_n
                               pair_gap, pair_state, pair_energy, pair_dissipation,
                               pair_dashpot_force)
             _wall_contacts(first, last, dt, position, velocity, mass, contact_nodes,
-                           contact_tributary, contact_size, wall_point, wall_normal, wall_velocity,
+                           contact_tributary, contact_size, build_position, verlet_margin,
+                           wall_point, wall_normal, wall_velocity,
                            wall_friction, normal_penalty, tangential_penalty, contact_damping,
                            wall_ft_old, wall_ft_new, wall_node_force, wall_node_energy,
                            wall_node_dissipation, wall_node_dashpot_force, wall_node_state)

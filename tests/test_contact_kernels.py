@@ -69,9 +69,9 @@ def test_wall_contact_matches_reference():
     energy = np.zeros((n, n_walls))
     dissipation = np.zeros((n, n_walls, 2))
     state = np.ones(n, dtype=np.int8)  # every node computed
-    _wall_contacts(0, n, DT, position, velocity, mass, contact_nodes, tributary, size, point,
-                   normal, wall_velocity, friction, KN, KT, ZETA, history, history_new,
-                   force, energy, dissipation, np.zeros((n, n_walls)), state)
+    _wall_contacts(0, n, DT, position, velocity, mass, contact_nodes, tributary, size, position,
+                   np.inf, point, normal, wall_velocity, friction, KN, KT, ZETA, history,
+                   history_new, force, energy, dissipation, np.zeros((n, n_walls)), state)
     ft_new = history_new[:, :, 0]
     length = history_new[:, :, 1]
     touching = 0
@@ -104,7 +104,9 @@ def test_wall_contact_matches_reference():
 def test_wall_contact_state_skips_only_nodes_with_nothing_to_compute():
     """Nodes that hold nothing and penetrate no wall are skipped: every result is the same,
     bit for bit, as when every node is computed in every step (and the driver's copy of the
-    history skips the idle nodes too)."""
+    history skips the idle nodes too); also when the nodes far from every wall where the pair
+    list was built (farther than the Verlet margin, having moved less than half of it since)
+    are skipped without their current position."""
     rng = np.random.default_rng(8)
     n, n_walls, steps = 40, 2, 60
     normal = np.array([[0.0, 1.0], [1.0, 0.0]])
@@ -119,8 +121,12 @@ def test_wall_contact_state_skips_only_nodes_with_nothing_to_compute():
     size = rng.uniform(1e-3, 2e-3, n)
     friction = np.array([0.3, 0.6])
     contact_nodes = np.arange(n, dtype=np.int64)
+    # the build positions: where the nodes swing about, within half the margin
+    margin = 2.0 * np.sqrt(2.0) * 6e-5
+    far_at_build = np.all(start @ normal.T - np.sum(point * normal, axis=1) >= margin, axis=1)
+    assert 5 < np.count_nonzero(far_at_build) < n - 5
     runs = {}
-    for variant in ("every node", "with states"):
+    for variant in ("every node", "with states", "with build positions"):
         old = np.zeros((n, n_walls, 2))
         new = np.zeros((n, n_walls, 2))
         outputs = (np.zeros((n, n_walls, 2)), np.zeros((n, n_walls)), np.zeros((n, n_walls, 2)),
@@ -130,23 +136,27 @@ def test_wall_contact_state_skips_only_nodes_with_nothing_to_compute():
         for k in range(steps):
             if variant == "every node":
                 state[:] = 1
-            _wall_contacts(0, n, DT, start + drift[k], velocity, mass, contact_nodes,
-                           tributary, size, point, normal, np.zeros((n_walls, 2)), friction,
-                           KN, KT, ZETA, old, new, *outputs, state)
+            x = start + drift[k]
+            build, limit = (start, margin) if variant == "with build positions" else (x, np.inf)
+            _wall_contacts(0, n, DT, x, velocity, mass, contact_nodes, tributary, size, build,
+                           limit, point, normal, np.zeros((n_walls, 2)), friction, KN, KT, ZETA,
+                           old, new, *outputs, state)
             idle += int(np.count_nonzero(state == 0))
             records.append([a.copy() for a in (new, *outputs)])
             # the driver copies the history of the nodes not idle (before states: every node)
-            moved = state != 0 if variant == "with states" else slice(None)
+            moved = state != 0 if variant != "every node" else slice(None)
             old[moved] = new[moved]
         runs[variant] = (records, idle)
     (every, _), (carried, idle) = runs["every node"], runs["with states"]
+    assert runs["with build positions"][1] == idle
     touching = sum(int(np.count_nonzero(r[0][:, :, 1] > 0)) for r in every)
     released = sum(int(np.count_nonzero((r[0][:, :, 1] == 0) & (r[3][:, :, 0] > 0)))
                    for r in every)
     assert touching > 50 and released > 5 and idle > steps * n // 2  # all three happen
-    for a, b in zip(every, carried, strict=True):
-        for x, y in zip(a, b, strict=True):
+    for a, b, c in zip(every, carried, runs["with build positions"][0], strict=True):
+        for x, y, z in zip(a, b, c, strict=True):
             np.testing.assert_array_equal(x, y)
+            np.testing.assert_array_equal(x, z)
 
 
 def test_segment_contact_matches_reference():
