@@ -285,12 +285,17 @@ def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild, first_is_n
         # 4. Contact forces. Every contact force acts on a contact node (slaves, the ends of
         # active segments, wall contacts), so only those entries are cleared; the others stay
         # zero (Simulation._refresh_contact_surfaces zeroes the nodes it takes off the list).
+        # Without a candidate pair or a wall (a mesh without contact) the kernels have nothing
+        # to compute, and only the forces of an earlier step are cleared.
+        any_contact = pair_count[0] > 0 or n_walls > 0
         for b in prange((n_contact + BLOCK - 1) // BLOCK):
             first = b * BLOCK
             last = min(first + BLOCK, n_contact)
             for i in range(first, last):
                 contact_force[contact_nodes[i], 0] = 0.0
                 contact_force[contact_nodes[i], 1] = 0.0
+            if not any_contact:
+                continue
             _segment_contacts(first, last, dt, position, velocity, mass, contact_nodes,
                               contact_tributary, contact_size, node_seg_ptr, node_seg_ends,
                               pair_start, pair_seg, pair_segment, pair_seg_size, element_nodes,
@@ -335,23 +340,25 @@ def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild, first_is_n
             wall_force[w, 0] = 0.0
             wall_force[w, 1] = 0.0
         # Contact nodes are distinct, so each iteration owns its node's contact force; the
-        # additions per node keep their order (pairs above, then walls in order).
-        for i in prange(n_contact):
-            if wall_node_state[i] == WALL_IDLE:
-                continue  # history and forces zero, old and new
-            node = contact_nodes[i]
-            for w in range(n_walls):
-                wall_ft_old[i, w, 0] = wall_ft_new[i, w, 0]
-                wall_ft_old[i, w, 1] = wall_ft_new[i, w, 1]
-                for d in range(2):
-                    contact_force[node, d] += wall_node_force[i, w, d]
-        # The wall totals are sums over the nodes: serial, in node order.
-        for i in range(n_contact):
-            if wall_node_state[i] == WALL_IDLE:
-                continue
-            for w in range(n_walls):
-                for d in range(2):
-                    wall_force[w, d] -= wall_node_force[i, w, d]
+        # additions per node keep their order (pairs above, then walls in order). (Without
+        # walls there is nothing to add, nor any wall state to look at.)
+        if n_walls > 0:
+            for i in prange(n_contact):
+                if wall_node_state[i] == WALL_IDLE:
+                    continue  # history and forces zero, old and new
+                node = contact_nodes[i]
+                for w in range(n_walls):
+                    wall_ft_old[i, w, 0] = wall_ft_new[i, w, 0]
+                    wall_ft_old[i, w, 1] = wall_ft_new[i, w, 1]
+                    for d in range(2):
+                        contact_force[node, d] += wall_node_force[i, w, d]
+            # The wall totals are sums over the nodes: serial, in node order.
+            for i in range(n_contact):
+                if wall_node_state[i] == WALL_IDLE:
+                    continue
+                for w in range(n_walls):
+                    for d in range(2):
+                        wall_force[w, d] -= wall_node_force[i, w, d]
         # 5. External work (trapezoidal in time): walls push with -wall_force.
         if k > 0 or first_is_new:
             for w in range(n_walls):
@@ -418,15 +425,16 @@ def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild, first_is_n
                 wall_velocity[w, 0] = speed * wall_normal[w, 0]
                 wall_velocity[w, 1] = speed * wall_normal[w, 1]
         # Contact dashpots: their work with the velocity after the step too (leapfrog).
-        for b in prange((n_contact + BLOCK - 1) // BLOCK):
-            first = b * BLOCK
-            last = min(first + BLOCK, n_contact)
-            _dashpot_mid_step_works(first, last, dt, position, velocity, velocity_previous,
-                                    contact_nodes, pair_start, pair_segment, pair_xi,
-                                    pair_state, pair_dashpot_force, pair_dissipation,
-                                    wall_normal, wall_velocity, wall_displacement_step,
-                                    wall_node_dashpot_force, wall_node_dissipation,
-                                    wall_node_state, node_contact_dissipation)
+        if any_contact:
+            for b in prange((n_contact + BLOCK - 1) // BLOCK):
+                first = b * BLOCK
+                last = min(first + BLOCK, n_contact)
+                _dashpot_mid_step_works(first, last, dt, position, velocity, velocity_previous,
+                                        contact_nodes, pair_start, pair_segment, pair_xi,
+                                        pair_state, pair_dashpot_force, pair_dissipation,
+                                        wall_normal, wall_velocity, wall_displacement_step,
+                                        wall_node_dashpot_force, wall_node_dissipation,
+                                        wall_node_state, node_contact_dissipation)
         # Health and topology.
         finite = True
         for w in range(n_walls):

@@ -484,6 +484,39 @@ def test_pair_and_contact_node_rows_match_the_current_pair_list(growth_runs):
             assert len(ends) > 0 and np.all(np.any(ends == nodes[i], axis=1))
 
 
+def test_steps_without_pairs_or_walls_skip_the_contact_kernels_and_change_nothing():
+    """A block pressed on another, then thrown off it until no candidate pair is left: with no
+    wall either, the driver skips the contact kernels. The run is bit for bit the one with a
+    wall far away (which keeps them running), and no contact force is left (fails when the
+    driver skips the kernels while pairs remain)."""
+    h = 0.001
+    runs = []
+    for far_wall in (False, True):
+        sim, rows = stacked_blocks(h, friction=0.3)
+        if far_wall:
+            sim.add_wall((-1.0, 0.0), (1.0, 0.0))
+        top = rows["top"]
+        sim.applied_force[top, 1] = -2.0e4 * edge_load(top, rows["upper_width"], h)
+        sim.run(1500)
+        pressed = np.abs(sim._contact_force).max()
+        assert pressed > 0
+        sim.applied_force[:] = 0.0
+        upper = np.unique(np.concatenate([top, rows["upper_bottom"]]))
+        upper = np.flatnonzero(sim.node_body == sim.node_body[upper[0]])
+        sim.velocity[upper, 1] += 20.0
+        sim.run(1500)
+        runs.append(sim)
+    free, walled = runs
+    assert free._pair_count[0] == 0 and len(free.wall_point) == 0  # the skipping path ran
+    np.testing.assert_array_equal(free._contact_force, 0.0)
+    np.testing.assert_array_equal(free.position, walled.position)
+    np.testing.assert_array_equal(free.velocity, walled.velocity)
+    e_free, e_walled = free.energy(), walled.energy()
+    for name in ("strain_energy", "contact_energy", "friction_energy", "damping_energy",
+                 "kinetic_energy", "external_work"):
+        assert e_free[name] == e_walled[name], name
+
+
 def test_pair_array_growth_mid_run_keeps_the_ledger(growth_runs):
     """The redone step's external work (here: the driven top row) is counted once, not lost."""
     full, grown = growth_runs
