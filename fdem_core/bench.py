@@ -831,9 +831,10 @@ def write_report(path: str, results: dict, command: str) -> None:
                   "is amortised over the rebuilds seen, the contact-surface refreshes (Python, "
                   "after CIE failures) are timed during the run. `rest` = measured step minus "
                   "the phases: what the phase loops leave out (the contact scatter and wall "
-                  "sums, which are serial; the Verlet check, the failure scan, the per-node "
-                  "dissipation and per-element damping-energy sums, external work, the Python "
-                  "call of the driver) and, in wall time, the noise between the separate "
+                  "sums, which are serial; the Verlet check, the clearing of the contact "
+                  "forces, the per-node dissipation sums and pair-history copy, the dashpot "
+                  "works, external work, the Python call of the driver) and, in wall time, the "
+                  "noise between the separate "
                   "measurements. On this shared machine read the CPU rows for the split.", "",
                   "| threads | clock | measured ms/step | " + " | ".join(
                       prof["by_threads"][0]["wall"]["phases"]) + " | rest | element-steps/s |",

@@ -432,9 +432,10 @@ def _cie_forces(first, last, step, position, velocity, cie_nodes, cie_weight, kn
         ny = -tx
 
         # Both points intact and below the initiation surface (most CIEs, most steps): the law
-        # is linear and nothing is dissipated, so only the separations, tractions, slips, the
-        # stored energy, the damping power and the forces are written, in one pass without
-        # the per-point bookkeeping below (the same values as the general path, bit for bit).
+        # is linear and nothing is dissipated, so only the separations, slips, damping energy
+        # and forces are written (and, when recording, the tractions, the stored energy and the
+        # damping power), in one pass without the per-point bookkeeping below (the same values
+        # as the general path, bit for bit). No such CIE changes the contact surfaces.
         if (point_initiated[c, 0] == 0 and point_initiated[c, 1] == 0
                 and point_released[c, 0] == 0 and point_released[c, 1] == 0):
             dx0 = position[b0, 0] - position[a0, 0]

@@ -16,11 +16,12 @@ Central-difference integration with lumped masses. One step ``n`` of :func:`_adv
 
 After a call the arrays hold ``x_n``, ``v_{n+1/2}`` and ``v_{n-1/2}`` (``velocity_previous``), and
 every stored energy is evaluated at ``x_n``; :func:`_ledger` turns them into the energy ledger.
-The element stresses, the stored energies of the elements and the tractions and energies of
-the intact CIEs are written only in the last step of a call (``record`` of the kernels): the
-other steps do not need them. A call the driver returns from early (pair list full, surfaces
-changed) is continued by :meth:`fdem_core.simulation.Simulation._advance`, whose last call
-records; after ``STATUS_NOT_FINITE`` they are those of an earlier step.
+The element stresses, the stored energies of the elements, the tractions and energies of
+the intact CIEs and the damping powers of elements and intact CIEs are written only in the
+last step of a call (``record`` of the kernels): the other steps do not need them (the kernels
+integrate the damping energies themselves). A call the driver returns from early (pair list
+full, surfaces changed) is continued by :meth:`fdem_core.simulation.Simulation._advance`, whose
+last call records; after ``STATUS_NOT_FINITE`` they are those of an earlier step.
 """
 
 from __future__ import annotations
