@@ -399,7 +399,6 @@ def _cie_forces(first, last, step, position, velocity, cie_nodes, cie_weight, kn
                 cie_force[c, corner, 1] = 0.0
             cie_elastic_energy[c] = 0.0
             cie_damping_power[c] = 0.0
-            cie_damping_energy[c] += 0.0 * dt
             n_changed += _changes_surfaces(c, step, cie_failure_step, cie_released,
                                            point_released)
             continue
@@ -641,7 +640,6 @@ def _cie_forces(first, last, step, position, velocity, cie_nodes, cie_weight, kn
                                                 - (fracture_0 + fracture_1))
             cie_elastic_energy[c] = 0.0
             cie_damping_power[c] = 0.0
-            cie_damping_energy[c] += 0.0 * dt
             for corner in range(4):
                 cie_force[c, corner, 0] = 0.0
                 cie_force[c, corner, 1] = 0.0

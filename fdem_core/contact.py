@@ -594,6 +594,17 @@ def _segment_contacts(first, last, dt, position, velocity, mass, contact_nodes,
 
 
 @njit(cache=True)
+def _closer_to_a_wall(x, y, wall_point, wall_normal, distance):
+    """Whether the gap ``(x - p) . n`` (m; negative behind the wall) of point (x, y) to some
+    wall is below ``distance`` (m)."""
+    for w in range(wall_point.shape[0]):
+        if ((x - wall_point[w, 0]) * wall_normal[w, 0]
+                + (y - wall_point[w, 1]) * wall_normal[w, 1]) < distance:
+            return True
+    return False
+
+
+@njit(cache=True)
 def _wall_contacts(first, last, dt, position, velocity, mass, contact_nodes, contact_tributary,
                    contact_size, build_position, verlet_margin, wall_point, wall_normal,
                    wall_velocity, wall_friction, normal_penalty, tangential_penalty,
@@ -622,26 +633,14 @@ def _wall_contacts(first, last, dt, position, velocity, mass, contact_nodes, con
     that compact array without reading its current position (a cache miss for most nodes).
     """
     for i in range(first, last):
-        if wall_node_state[i] != WALL_HOLDS:
-            near = False
-            for w in range(wall_point.shape[0]):
-                if ((build_position[i, 0] - wall_point[w, 0]) * wall_normal[w, 0]
-                        + (build_position[i, 1] - wall_point[w, 1]) * wall_normal[w, 1]
-                        < verlet_margin):
-                    near = True
-            if not near:
-                wall_node_state[i] = WALL_IDLE
-                continue
         node = contact_nodes[i]
-        if wall_node_state[i] != WALL_HOLDS:
-            penetrates = False
-            for w in range(wall_point.shape[0]):
-                if ((position[node, 0] - wall_point[w, 0]) * wall_normal[w, 0]
-                        + (position[node, 1] - wall_point[w, 1]) * wall_normal[w, 1]) < 0.0:
-                    penetrates = True
-            if not penetrates:
-                wall_node_state[i] = WALL_IDLE
-                continue
+        if wall_node_state[i] != WALL_HOLDS and not (
+                _closer_to_a_wall(build_position[i, 0], build_position[i, 1], wall_point,
+                                  wall_normal, verlet_margin)
+                and _closer_to_a_wall(position[node, 0], position[node, 1], wall_point,
+                                      wall_normal, 0.0)):
+            wall_node_state[i] = WALL_IDLE
+            continue
         holds = False
         h = contact_size[i]
         normal_per_length = normal_penalty / h

@@ -387,7 +387,7 @@ class Simulation:
         ends = self.seg_nodes[self.active_segments]
         owner = index[ends.ravel()]
         order = np.argsort(owner, kind="stable")
-        self._node_seg_ends = self.seg_nodes[np.repeat(self.active_segments, 2)[order]]
+        self._node_seg_ends = np.repeat(ends, 2, axis=0)[order]
         self._node_seg_ptr = np.zeros(k + 1, dtype=np.int64)
         np.cumsum(np.bincount(owner, minlength=k), out=self._node_seg_ptr[1:])
         self._verlet_margin = self.solver.verlet_margin * float(self.node_size.min())
