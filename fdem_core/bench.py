@@ -214,6 +214,12 @@ class _RefreshCounter:
         sim._refresh_contact_surfaces = counted
 
 
+def _spread(values) -> str:
+    """``median m (min a, max b)`` of a list of ratios."""
+    return (f"median {float(np.median(values)):.2f} (min {min(values):.2f}, "
+            f"max {max(values):.2f})")
+
+
 def _steps_for(n_quads: int, element_steps: float, min_steps: int = 10) -> int:
     return max(min_steps, int(round(element_steps / max(n_quads, 1))))
 
@@ -372,37 +378,49 @@ def compile_time() -> dict:
             "cache_dir": folder}
 
 
-def akantu_comparison(n_quads: int, ours: dict | None = None,
-                      element_steps=DEFAULT_ELEMENT_STEPS, steps: int | None = None) -> dict:
-    """Akantu and us on the same breakable mesh, same steps, one thread each.
+def akantu_comparison(n_quads: int, steps: int | None = None,
+                      element_steps=DEFAULT_ELEMENT_STEPS, warmup: int = _FREE_WARMUP,
+                      chunks: int = 8) -> dict:
+    """Akantu and us on the same breakable mesh, same steps, one thread each, taking turns.
+
+    Both models start from the same initial velocity field and run ``warmup`` untimed steps;
+    the timed steps are then run in ``chunks`` chunks, ours and Akantu's by turns (each code
+    first in every other chunk), so that on a shared machine, whose speed changes over seconds,
+    both are timed under the same load.
 
     Parameters
     ----------
     n_quads : int
         Approximate number of quads.
-    ours : dict, optional
-        Our ``breakable`` result of :func:`time_case` at this size (its 1-thread run is used);
-        measured here when not given.
+    steps : int, optional
+        Timed steps of each code (default ``element_steps / n_quads``, at least 10); the
+        benchmark passes the steps of its ``breakable`` case at this size.
+    warmup : int
+        Untimed steps of each code before the timed ones.
+    chunks : int
+        Turns of each code.
 
     Returns
     -------
     dict
         ``available`` (False, with ``reason``, when Akantu cannot be imported); otherwise
-        ``ours`` and ``akantu`` figures, ``ratio`` (ours / Akantu throughput), the counts of
-        quads and cohesive elements of each code and their quadrature points.
+        ``ours`` and ``akantu`` figures (each with its ``element_steps_per_second`` and
+        ``element_steps_per_cpu_second`` over all its timed steps), ``ratio`` and
+        ``ratio_cpu`` (ours / Akantu), ``chunk_ratios`` (the same per chunk: each pair of
+        turns), the counts of quads and cohesive elements of each code and their quadrature
+        points, ``same_mesh``.
     """
-    from .bench_akantu import akantu_available, run_akantu
+    import numba
+
+    from .bench_akantu import AkantuSession, akantu_available
     from .cohesive import penalty_stiffness
 
     version = akantu_available()
     if version is None:
         return {"available": False, "reason": "akantu is not installed (pip install "
                 "'fdem-lab[bench]' or pip install akantu)"}
-    if ours is None:
-        ours = time_case("breakable", n_quads, threads=(1,), element_steps=element_steps,
-                         steps=steps)
-    one = next(r for r in ours["runs"] if r["threads"] == 1)
     sim, extra = build_case("breakable", n_quads)
+    steps = _steps_for(sim.mesh.n_elements, element_steps) if steps is None else int(steps)
     material = sim.material
     cohesive = CohesiveParameters()
     mesh = extra["mesh"]
@@ -411,22 +429,53 @@ def akantu_comparison(n_quads: int, ours: dict | None = None,
     kn0 = float(np.mean(sim.kn0)) if sim.mesh.n_cie else float(penalty_stiffness(
         material.youngs_modulus, material.poisson_ratio, 1.5e-3, cohesive.penalty_factor)[0])
     delta_0 = cohesive.tensile_strength / kn0
-    aka = run_akantu(mesh.reference_position, mesh.element_nodes, extra["velocity_gradient"],
-                     extra["centre"], sim.dt, ours["steps"],
-                     ours["warmup"] + ours.get("probe_steps", 0), material, cohesive, delta_0)
+    saved = numba.get_num_threads()
+    n_chunks = max(1, min(chunks, steps))
+    bounds = np.linspace(0, steps, n_chunks + 1).astype(int)
+    ours_times, akantu_times = [], []
+    try:
+        numba.set_num_threads(1)
+        sim.run(warmup)
+        with AkantuSession(mesh.reference_position, mesh.element_nodes,
+                           extra["velocity_gradient"], extra["centre"], sim.dt, warmup,
+                           material, cohesive, delta_0) as session:
+            for k, (a, b) in enumerate(zip(bounds[:-1], bounds[1:], strict=True)):
+                n = int(b - a)
+                for turn in ((0, 1) if k % 2 == 0 else (1, 0)):
+                    if turn == 0:
+                        start = time.perf_counter()
+                        cpu = time.process_time()
+                        sim.run(n)
+                        ours_times.append((n, time.perf_counter() - start,
+                                           time.process_time() - cpu))
+                    else:
+                        akantu_times.append((n, *session.step(n)))
+            aka = session.finish()
+    finally:
+        numba.set_num_threads(saved)
+    n_q = sim.mesh.n_elements
+
+    def figures(times):
+        seconds = sum(t for _, t, _ in times)
+        cpu_seconds = sum(c for _, _, c in times)
+        return {"seconds": seconds, "cpu_seconds": cpu_seconds,
+                "element_steps_per_second": n_q * steps / seconds,
+                "element_steps_per_cpu_second": n_q * steps / max(cpu_seconds, 1e-12)}
+
+    ours = figures(ours_times)
+    ours.update(n_quads=n_q, n_cohesive=sim.mesh.n_cie, n_nodes=sim.mesh.n_nodes,
+                quad_integration_points=1, cohesive_integration_points=2)
+    aka.update(figures(akantu_times))
     return {
-        "available": True, "version": version, "n_quads": ours["n_quads"],
-        "steps": ours["steps"], "dt": sim.dt,
-        "ours": {"element_steps_per_second": one["element_steps_per_second"],
-                 "element_steps_per_cpu_second": one["element_steps_per_cpu_second"],
-                 "seconds": one["seconds"], "n_quads": ours["n_quads"],
-                 "n_cohesive": ours["n_cie"], "n_nodes": ours["n_nodes"],
-                 "quad_integration_points": 1, "cohesive_integration_points": 2},
-        "akantu": aka,
-        "ratio": one["element_steps_per_second"] / aka["element_steps_per_second"],
-        "ratio_cpu": one["element_steps_per_cpu_second"] / aka["element_steps_per_cpu_second"],
-        "same_mesh": (aka["n_quads"] == ours["n_quads"] and aka["n_cohesive"] == ours["n_cie"]
-                      and aka["n_nodes"] == ours["n_nodes"]),
+        "available": True, "version": version, "n_quads": n_q, "steps": steps, "dt": sim.dt,
+        "warmup": warmup, "ours": ours, "akantu": aka,
+        "ratio": ours["element_steps_per_second"] / aka["element_steps_per_second"],
+        "ratio_cpu": ours["element_steps_per_cpu_second"] / aka["element_steps_per_cpu_second"],
+        # equal steps in a pair of turns: the ratio of throughputs is that of the times
+        "chunk_ratios": [t_aka / t_ours for (_, t_ours, _), (_, t_aka, _)
+                         in zip(ours_times, akantu_times, strict=True)],
+        "same_mesh": (aka["n_quads"] == n_q and aka["n_cohesive"] == sim.mesh.n_cie
+                      and aka["n_nodes"] == sim.mesh.n_nodes),
     }
 
 
@@ -561,20 +610,23 @@ def run_benchmark(sizes=DEFAULT_SIZES, cases=CASES, threads=(1, 2),
         else:
             by_size = {r["n_quads"]: r for r in results["cases"] if r["case"] == "breakable"}
             for size in sizes:
-                ours = next((r for r in by_size.values()
-                             if r["n_quads"] == build_size(size)), None)
-                comp_res = akantu_comparison(size, ours=ours, element_steps=element_steps)
+                # the steps of the breakable case at this size, so the runs are as long
+                ours = by_size.get(build_size(size))
+                comp_res = akantu_comparison(size, steps=None if ours is None else (
+                    ours["steps"]), element_steps=element_steps)
                 results["akantu"].append(comp_res)
                 a = comp_res["akantu"]
                 o = comp_res["ours"]
                 printer(f"Akantu {comp_res['version']} vs fdem_core, breakable mesh without "
                         f"contact, {comp_res['n_quads']} quads, {comp_res['steps']} steps, "
-                        f"1 thread each: Akantu {a['element_steps_per_second']:.3e}, ours "
+                        f"1 thread each, taking turns in {len(comp_res['chunk_ratios'])} "
+                        f"chunks: Akantu {a['element_steps_per_second']:.3e}, ours "
                         f"{o['element_steps_per_second']:.3e} bulk element-steps/s, ratio "
                         f"{comp_res['ratio']:.2f} (per CPU-second: Akantu "
                         f"{a['element_steps_per_cpu_second']:.3e}, ours "
                         f"{o['element_steps_per_cpu_second']:.3e}, ratio "
-                        f"{comp_res['ratio_cpu']:.2f}); quadrature: Akantu "
+                        f"{comp_res['ratio_cpu']:.2f}; per pair of turns "
+                        f"{_spread(comp_res['chunk_ratios'])}); quadrature: Akantu "
                         f"{a['quad_integration_points']} points per quad and "
                         f"{a['cohesive_integration_points']} per cohesive element "
                         f"({a['n_cohesive']}), ours {o['quad_integration_points']} point per "
@@ -638,7 +690,9 @@ def evaluate_targets(results) -> list[dict]:
         worst = min(comps, key=lambda c: c["ratio"])
         add(">= 10x Akantu's throughput, breakable mesh without contact, 1 thread each",
             "ratio " + ", ".join(f"{c['ratio']:.2f} at {c['n_quads']} quads" for c in comps)
-            + " (per CPU-second: " + ", ".join(f"{c['ratio_cpu']:.2f}" for c in comps) + ")",
+            + " (per CPU-second: " + ", ".join(f"{c['ratio_cpu']:.2f}" for c in comps)
+            + "; median of the pairs of turns: "
+            + ", ".join(f"{float(np.median(c['chunk_ratios'])):.2f}" for c in comps) + ")",
             worst["ratio"] >= 10.0)
     else:
         reason = results["akantu"][0]["reason"] if results["akantu"] else "not run"
@@ -787,15 +841,15 @@ def write_report(path: str, results: dict, command: str) -> None:
     else:
         lines += ["| quads | cohesive (ours / Akantu) | nodes (ours / Akantu) | steps | "
                   "Akantu element-steps/s | ours | ratio ours/Akantu | ratio per CPU-s | "
-                  "Akantu set-up s |",
-                  "|---|---|---|---|---|---|---|---|---|"]
+                  "ratio per pair of turns | Akantu set-up s |",
+                  "|---|---|---|---|---|---|---|---|---|---|"]
         for x in comps:
             a, o = x["akantu"], x["ours"]
             lines.append(f"| {x['n_quads']} | {o['n_cohesive']} / {a['n_cohesive']} | "
                          f"{o['n_nodes']} / {a['n_nodes']} | {x['steps']} | "
                          f"{a['element_steps_per_second']:.3e} | "
                          f"{o['element_steps_per_second']:.3e} | {x['ratio']:.2f} | "
-                         f"{x['ratio_cpu']:.2f} | "
+                         f"{x['ratio_cpu']:.2f} | {_spread(x['chunk_ratios'])} | "
                          f"{a['setup_seconds']:.1f} |")
         a = comps[0]["akantu"]
         lines += ["", f"Akantu {comps[0]['version']}: `SolidMechanicsModelCohesive`, intrinsic "
@@ -804,7 +858,13 @@ def write_report(path: str, results: dict, command: str) -> None:
                   f"`{a['quad_integration_points']}` Gauss points per quad "
                   f"(`_quadrangle_4`), {a['cohesive_integration_points']} per cohesive "
                   "element (`_cohesive_2d_4`), run in a child process with "
-                  "`OMP_NUM_THREADS=1`. Ours: one point per quad (centroid) with "
+                  "`OMP_NUM_THREADS=1`. After the same warm-up (" + str(comps[0]["warmup"])
+                  + " steps) the two codes take turns, a chunk of steps each ("
+                  + str(len(comps[0]["chunk_ratios"])) + " chunks, each code first in every "
+                  "other one), so that both are timed under the same load of the shared "
+                  "machine; the ratio is that of the throughputs over all the chunks, and the "
+                  "spread of the ratios of the pairs of turns shows how much the load changed "
+                  "within the run. Ours: one point per quad (centroid) with "
                   "Flanagan-Belytschko hourglass control, total-Lagrangian St Venant-Kirchhoff; "
                   "CIEs integrated at their 2 node pairs (Newton-Cotes); stiffness-proportional "
                   "damping; the Verlet check of the contact search runs every step.", "",

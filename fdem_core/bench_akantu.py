@@ -1,22 +1,24 @@
 """The peer-code side of the benchmark: the same breakable mesh stepped by Akantu.
 
 Akantu (https://akantu.ch, PyPI wheel ``akantu``, the optional ``bench`` extra) is an
-open-source explicit finite-element code with cohesive elements. :func:`run_akantu` writes the
+open-source explicit finite-element code with cohesive elements. :class:`AkantuSession` writes the
 *unbreakable* quad mesh to a Gmsh 2.2 file, lets Akantu's ``SolidMechanicsModelCohesive`` insert
 intrinsic cohesive elements (``cohesive_bilinear``) on every internal facet -- the same edges on
 which :func:`fdem_core.mesh.insert_cohesive_elements` puts our CIEs -- and steps it with explicit
 central differences and a lumped mass (``_explicit_lumped_mass``) from the same initial velocity
 field with the same time step and the same number of steps.
 
-It runs in a child process (``python -m fdem_core.bench_akantu IN.npz OUT.json``) with
+It runs in a child process (``python -m fdem_core.bench_akantu IN.npz``) with
 ``OMP_NUM_THREADS=1``: one thread, and Akantu's global input parser and memory stay out of the
-benchmark's own process.
+benchmark's own process. The child steps the model a chunk at a time, on request, so that the
+benchmark can let the two codes take turns (:func:`fdem_core.bench.akantu_comparison`).
 """
 
 from __future__ import annotations
 
 import json
 import os
+import select
 import subprocess
 import sys
 import tempfile
@@ -24,7 +26,7 @@ import time
 
 import numpy as np
 
-__all__ = ["akantu_available", "run_akantu", "write_gmsh"]
+__all__ = ["AkantuSession", "akantu_available", "write_gmsh"]
 
 
 def akantu_available() -> str | None:
@@ -80,8 +82,21 @@ material cohesive_bilinear [
 """
 
 
-def _worker(npz_path, json_path):
-    """Child process: build the Akantu model, time the steps, write the figures as JSON."""
+#: Prefix of the child's replies on its stdout (Akantu may print there too).
+_REPLY = "@@fdem_akantu "
+
+
+def _reply(payload):
+    print(_REPLY + json.dumps(payload), flush=True)
+
+
+def _serve(npz_path):
+    """Child process: build the Akantu model, run the warm-up, then step it on request.
+
+    Reads commands from stdin, one per line: ``steps N`` runs N steps and replies with their
+    wall and CPU seconds; ``finish`` replies with the figures of the model and exits. Each
+    reply is one JSON line after :data:`_REPLY` on stdout.
+    """
     import akantu as aka
 
     data = np.load(npz_path)
@@ -111,35 +126,42 @@ def _worker(npz_path, json_path):
     nodes = np.array(mesh.getNodes(), copy=True)
     model.getVelocity()[:] = (nodes - data["centre"]) @ data["velocity_gradient"].T
     model.setTimeStep(float(data["dt"]))
-    warmup = int(data["warmup"])
-    steps = int(data["steps"])
-    for _ in range(warmup):
+    for _ in range(int(data["warmup"])):
         model.solveStep()
-    start = time.perf_counter()
-    cpu = time.process_time()
-    for _ in range(steps):
-        model.solveStep()
-    seconds = time.perf_counter() - start
-    cpu_seconds = time.process_time() - cpu
-    displacement = np.array(model.getDisplacement())
-    result = {
-        "version": aka.__version__ if hasattr(aka, "__version__") else akantu_available(),
-        "n_quads": int(n_quads), "n_cohesive": int(n_cohesive), "n_nodes": int(len(nodes)),
-        "quad_integration_points": int(quad_points),
-        "cohesive_integration_points": int(cohesive_points),
-        "steps": steps, "seconds": seconds, "setup_seconds": setup_seconds,
-        "element_steps_per_second": n_quads * steps / seconds, "cpu_seconds": cpu_seconds,
-        "element_steps_per_cpu_second": n_quads * steps / max(cpu_seconds, 1e-12),
-        "finite": bool(np.all(np.isfinite(displacement))),
-        "max_displacement": float(np.abs(displacement).max()),
-    }
-    with open(json_path, "w") as handle:
-        json.dump(result, handle)
+    _reply({"ready": True})
+    steps = 0
+    for line in sys.stdin:
+        command = line.split()
+        if command[:1] == ["steps"]:
+            n = int(command[1])
+            start = time.perf_counter()
+            cpu = time.process_time()
+            for _ in range(n):
+                model.solveStep()
+            _reply({"seconds": time.perf_counter() - start,
+                    "cpu_seconds": time.process_time() - cpu})
+            steps += n
+        elif command[:1] == ["finish"]:
+            displacement = np.array(model.getDisplacement())
+            _reply({
+                "version": (aka.__version__ if hasattr(aka, "__version__")
+                            else akantu_available()),
+                "n_quads": int(n_quads), "n_cohesive": int(n_cohesive),
+                "n_nodes": int(len(nodes)), "quad_integration_points": int(quad_points),
+                "cohesive_integration_points": int(cohesive_points), "steps": steps,
+                "setup_seconds": setup_seconds,
+                "finite": bool(np.all(np.isfinite(displacement))),
+                "max_displacement": float(np.abs(displacement).max()),
+            })
+            return
+        else:
+            raise ValueError(f"unknown command {line!r}")
 
 
-def run_akantu(position, element_nodes, velocity_gradient, centre, dt, steps, warmup,
-               material, cohesive, delta_0, timeout=1800.0) -> dict:
-    """Step the unbreakable mesh with Akantu's intrinsic cohesive model, one thread.
+class AkantuSession:
+    """The same mesh stepped by Akantu's intrinsic cohesive model in a child process, one
+    thread, a chunk of steps at a time, so that its steps can take turns with ours: on a shared
+    machine whose speed changes over seconds, both codes are then timed under the same load.
 
     Parameters
     ----------
@@ -153,27 +175,30 @@ def run_akantu(position, element_nodes, velocity_gradient, centre, dt, steps, wa
         Centre of the velocity field (m).
     dt : float
         Time step (s), the same as ours.
-    steps, warmup : int
-        Timed steps, and untimed steps before them.
+    warmup : int
+        Untimed steps run before the session is ready.
     material : Material
     cohesive : CohesiveParameters
         Tensile strength (``sigma_c``) and mode-I fracture energy (``G_c``) of the cohesive law.
     delta_0 : float
         Opening at the strength (m): ``sigma_c / kn0``, so that Akantu's elastic cohesive
         stiffness equals our penalty ``kn0``; also its compression penalty ``kn0`` (Pa/m).
+    timeout : float
+        Longest wait for one reply of the child (s).
 
-    Returns
-    -------
-    dict
-        Figures of the run (see :func:`_worker`).
+    Use it as a context manager (the child is ended on exit): :meth:`step` runs a chunk,
+    :meth:`finish` returns the figures of the model.
     """
-    with tempfile.TemporaryDirectory(prefix="fdem_akantu_") as folder:
+
+    def __init__(self, position, element_nodes, velocity_gradient, centre, dt, warmup,
+                 material, cohesive, delta_0, timeout=1800.0):
+        self.timeout = timeout
+        self._folder = tempfile.TemporaryDirectory(prefix="fdem_akantu_")
+        folder = self._folder.name
         npz = os.path.join(folder, "input.npz")
-        out = os.path.join(folder, "result.json")
         np.savez(npz, position=position, element_nodes=element_nodes,
-                 velocity_gradient=velocity_gradient, centre=centre, dt=dt, steps=steps,
-                 warmup=warmup, density=material.density,
-                 youngs_modulus=material.youngs_modulus,
+                 velocity_gradient=velocity_gradient, centre=centre, dt=dt, warmup=warmup,
+                 density=material.density, youngs_modulus=material.youngs_modulus,
                  poisson_ratio=material.poisson_ratio,
                  tensile_strength=cohesive.tensile_strength,
                  fracture_energy=cohesive.fracture_energy_mode_1, delta_0=delta_0,
@@ -183,15 +208,68 @@ def run_akantu(position, element_nodes, velocity_gradient, centre, dt, steps, wa
             "PYTHONPATH", "").split(os.pathsep) if p])
         env = dict(os.environ, OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1",
                    MKL_NUM_THREADS="1", PYTHONPATH=path)
-        proc = subprocess.run([sys.executable, "-m", "fdem_core.bench_akantu", npz, out],
-                              env=env, capture_output=True, text=True, timeout=timeout,
-                              cwd=folder)
-        if proc.returncode != 0 or not os.path.exists(out):
-            raise RuntimeError("Akantu run failed:\n" + proc.stdout[-2000:]
-                               + proc.stderr[-2000:])
-        with open(out) as handle:
-            return json.load(handle)
+        # stderr to a file: a chatty child cannot fill a pipe nobody reads
+        self._stderr = open(os.path.join(folder, "stderr.txt"), "w+")
+        self._proc = subprocess.Popen(
+            [sys.executable, "-m", "fdem_core.bench_akantu", npz], env=env, cwd=folder,
+            stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=self._stderr, text=True,
+            bufsize=1)
+        self._output = []
+        try:
+            self._read_reply()
+        except BaseException:
+            self.close()
+            raise
+
+    def _read_reply(self) -> dict:
+        deadline = time.monotonic() + self.timeout
+        while True:
+            remaining = deadline - time.monotonic()
+            ready, _, _ = select.select([self._proc.stdout], [], [], max(remaining, 0.0))
+            if not ready:
+                raise RuntimeError(f"Akantu gave no reply in {self.timeout:g} s")
+            line = self._proc.stdout.readline()
+            if not line:
+                self._stderr.seek(0)
+                raise RuntimeError("Akantu run failed:\n" + "".join(self._output)[-2000:]
+                                   + self._stderr.read()[-2000:])
+            if line.startswith(_REPLY):
+                return json.loads(line[len(_REPLY):])
+            self._output.append(line)
+
+    def _command(self, text) -> dict:
+        self._proc.stdin.write(text + "\n")
+        self._proc.stdin.flush()
+        return self._read_reply()
+
+    def step(self, n: int) -> tuple[float, float]:
+        """Run ``n`` steps; their (wall, CPU) seconds, timed in the child around the steps."""
+        reply = self._command(f"steps {int(n)}")
+        return reply["seconds"], reply["cpu_seconds"]
+
+    def finish(self) -> dict:
+        """The figures of the model: ``version, n_quads, n_cohesive, n_nodes,
+        quad_integration_points, cohesive_integration_points, steps`` (timed, in all),
+        ``setup_seconds, finite, max_displacement``."""
+        result = self._command("finish")
+        self._proc.wait(timeout=self.timeout)
+        return result
+
+    def close(self) -> None:
+        """End the child (if still running) and remove its folder."""
+        if self._proc.poll() is None:
+            self._proc.kill()
+            self._proc.wait()
+        for stream in (self._proc.stdin, self._proc.stdout, self._stderr):
+            stream.close()
+        self._folder.cleanup()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
 
 
 if __name__ == "__main__":
-    _worker(sys.argv[1], sys.argv[2])
+    _serve(sys.argv[1])

@@ -112,7 +112,39 @@ def test_akantu_runs_the_same_mesh(quick):
     assert comp["akantu"]["steps"] == comp["steps"]
     assert comp["akantu"]["finite"] and comp["akantu"]["max_displacement"] > 0
     assert comp["ratio"] > 0 and comp["ratio_cpu"] > 0
-    assert any(line.startswith("Akantu ") and "ratio" in line for line in lines)
+    # the codes took turns, each timing its own steps: the ratio is that of the total times of
+    # equal steps, so it lies within the ratios of the pairs of turns
+    ratios = comp["chunk_ratios"]
+    assert len(ratios) > 1 and all(r > 0 for r in ratios)
+    assert comp["ratio"] == pytest.approx(comp["akantu"]["seconds"] / comp["ours"]["seconds"])
+    assert min(ratios) <= comp["ratio"] * (1 + 1e-12) and comp["ratio"] <= max(ratios) * (
+        1 + 1e-12)
+    assert any(line.startswith("Akantu ") and "ratio" in line and "taking turns" in line
+               for line in lines)
+
+
+@pytest.mark.skipif(not HAS_AKANTU, reason="akantu (optional 'bench' extra) is not installed")
+def test_akantu_session_steps_on_request_and_reports_a_failure():
+    from fdem_core.bench_akantu import AkantuSession
+    from fdem_core.parameters import CohesiveParameters, Material
+
+    sim, extra = build_case("breakable", 50)
+    mesh = extra["mesh"]
+    cohesive = CohesiveParameters()
+    args = (mesh.reference_position, mesh.element_nodes, extra["velocity_gradient"],
+            extra["centre"], sim.dt, 2, Material(), cohesive,
+            cohesive.tensile_strength / float(sim.kn0.mean()))
+    with AkantuSession(*args) as session:
+        seconds, cpu_seconds = session.step(3)
+        assert seconds > 0 and cpu_seconds >= 0
+        session.step(2)
+        final = session.finish()
+    assert final["steps"] == 5 and final["finite"] and final["max_displacement"] > 0
+    assert final["n_quads"] == mesh.n_elements
+    # a child that stops says why
+    with AkantuSession(*args) as session:
+        with pytest.raises(RuntimeError, match="unknown command"):
+            session._command("jump 3")
 
 
 @pytest.mark.skipif(HAS_AKANTU, reason="akantu is installed: the comparison runs instead")
