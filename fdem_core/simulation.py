@@ -747,8 +747,7 @@ class Simulation:
         law = self.cohesive
         tan_phi = float(np.tan(np.radians(law.friction_angle)))
         E = self.material.youngs_modulus
-        has_applied = bool(np.any(self.applied_force != 0.0))
-        fixed_nodes = np.flatnonzero(self.fixed.any(axis=1)).astype(np.int64)
+        fixed_nodes, has_applied = _solver._supports_and_loads(self.fixed, self.applied_force)
         # The first iteration is a new step, unless it is the evaluation of the current
         # configuration (the start of a run, or :meth:`evaluate`).
         first_is_new = not skip_first_move
@@ -830,8 +829,8 @@ class Simulation:
                                       "the run became unstable (time step, penalties or loading "
                                       "rate)")
             skip_first_move = False
-        if not np.all(np.isfinite(self.position)):
-            bad = int(np.flatnonzero(~np.isfinite(self.position).all(axis=1))[0])
+        bad = _solver._first_non_finite(self.position)
+        if bad >= 0:
             raise SimulationError(f"non-finite position of node {bad} at step {self.step}")
         self.wall_clock += time.perf_counter() - start
 

@@ -67,6 +67,38 @@ def _transfer_history(old_node, old_seg, old_ft, n_old, new_node, new_seg, new_f
                 new_ft[p, col] = old_ft[j, col]
 
 
+@njit(cache=True)
+def _supports_and_loads(fixed, applied_force):
+    """The nodes with a support in either direction, in order, and whether any applied force
+    is non-zero: the driver's inputs derived from ``fixed`` (n, 2) and ``applied_force``
+    (n, 2) N/m at every call (one compiled pass: NumPy's temporaries and axis reductions took
+    milliseconds per call on 4e5 nodes)."""
+    n = fixed.shape[0]
+    count = 0
+    has_applied = False
+    for i in range(n):
+        if fixed[i, 0] != 0 or fixed[i, 1] != 0:
+            count += 1
+        if applied_force[i, 0] != 0.0 or applied_force[i, 1] != 0.0:
+            has_applied = True
+    nodes = np.empty(count, dtype=np.int64)
+    j = 0
+    for i in range(n):
+        if fixed[i, 0] != 0 or fixed[i, 1] != 0:
+            nodes[j] = i
+            j += 1
+    return nodes, has_applied
+
+
+@njit(cache=True)
+def _first_non_finite(position):
+    """Index of the first node with a non-finite coordinate, or -1."""
+    for i in range(position.shape[0]):
+        if not (np.isfinite(position[i, 0]) and np.isfinite(position[i, 1])):
+            return i
+    return -1
+
+
 def cie_block_ranges(cie_face_a_element, n_elements, block=BLOCK):
     """One contiguous range of CIEs per block of elements of the driver's loop.
 

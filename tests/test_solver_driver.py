@@ -211,3 +211,39 @@ def test_the_gather_of_a_breakable_mesh_reads_no_element_incidence_and_sums_the_
     np.testing.assert_array_equal(runs[0]._internal_force, runs[1]._internal_force)
     nodes, quads = fc.mesh_disc(0.02, 0.02 / 16)
     assert not fc.Simulation(fc.make_mesh(nodes, quads))._own_corner  # shared nodes
+
+
+def test_the_call_inputs_are_the_supported_nodes_and_whether_a_load_is_applied():
+    from fdem_core.solver import _supports_and_loads
+
+    rng = np.random.default_rng(3)
+    fixed = (rng.random((500, 2)) < 0.05).astype(np.int8)
+    applied = np.zeros((500, 2))
+    nodes, has_applied = _supports_and_loads(fixed, applied)
+    assert np.array_equal(nodes, np.flatnonzero(fixed.any(axis=1)))
+    assert nodes.dtype == np.int64 and not has_applied
+    for value in (1e-300, -2.0, np.nan):
+        applied[417, 1] = value
+        assert _supports_and_loads(fixed, applied)[1]
+    assert len(_supports_and_loads(np.zeros((3, 2), np.int8), np.zeros((3, 2)))[0]) == 0
+
+
+def test_a_non_finite_position_stops_the_run_naming_the_first_such_node():
+    from fdem_core.solver import _first_non_finite
+
+    position = np.zeros((6, 2))
+    assert _first_non_finite(position) == -1
+    position[4, 1] = np.inf
+    position[5, 0] = np.nan
+    assert _first_non_finite(position) == 4
+    # a free disc (no walls, no contact) that is handed a non-finite velocity
+    nodes, quads = fc.mesh_disc(0.01, 0.01 / 4)
+    sim = fc.Simulation(fc.make_mesh(nodes, quads))
+    sim.run(2)
+    sim.velocity[7, 0] = np.nan
+    try:
+        sim.run(1)  # (one step: its neighbours' positions are still finite)
+    except fc.SimulationError as error:
+        assert "non-finite position of node 7 " in str(error)
+    else:
+        raise AssertionError("no SimulationError")
