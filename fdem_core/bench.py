@@ -430,7 +430,8 @@ def akantu_comparison(n_quads: int, steps: int | None = None,
         material.youngs_modulus, material.poisson_ratio, 1.5e-3, cohesive.penalty_factor)[0])
     delta_0 = cohesive.tensile_strength / kn0
     saved = numba.get_num_threads()
-    n_chunks = max(1, min(chunks, steps))
+    # (at least 2 steps per chunk, as in time_case: a chunk also pays a run() call)
+    n_chunks = max(1, min(chunks, steps // 2))
     bounds = np.linspace(0, steps, n_chunks + 1).astype(int)
     ours_times, akantu_times = [], []
     try:
@@ -439,40 +440,44 @@ def akantu_comparison(n_quads: int, steps: int | None = None,
         with AkantuSession(mesh.reference_position, mesh.element_nodes,
                            extra["velocity_gradient"], extra["centre"], sim.dt, warmup,
                            material, cohesive, delta_0) as session:
+
+            def ours_turn(n):
+                start = time.perf_counter()
+                cpu = time.process_time()
+                sim.run(n)
+                ours_times.append((n, time.perf_counter() - start, time.process_time() - cpu))
+
+            def akantu_turn(n):
+                akantu_times.append((n, *session.step(n)))
+
             for k, (a, b) in enumerate(zip(bounds[:-1], bounds[1:], strict=True)):
-                n = int(b - a)
-                for turn in ((0, 1) if k % 2 == 0 else (1, 0)):
-                    if turn == 0:
-                        start = time.perf_counter()
-                        cpu = time.process_time()
-                        sim.run(n)
-                        ours_times.append((n, time.perf_counter() - start,
-                                           time.process_time() - cpu))
-                    else:
-                        akantu_times.append((n, *session.step(n)))
+                for turn in ((ours_turn, akantu_turn) if k % 2 == 0 else
+                             (akantu_turn, ours_turn)):
+                    turn(int(b - a))
             aka = session.finish()
     finally:
         numba.set_num_threads(saved)
     n_q = sim.mesh.n_elements
 
-    def figures(times):
+    def figures(times, n_quads):
         seconds = sum(t for _, t, _ in times)
         cpu_seconds = sum(c for _, _, c in times)
         return {"seconds": seconds, "cpu_seconds": cpu_seconds,
-                "element_steps_per_second": n_q * steps / seconds,
-                "element_steps_per_cpu_second": n_q * steps / max(cpu_seconds, 1e-12)}
+                "element_steps_per_second": n_quads * steps / seconds,
+                "element_steps_per_cpu_second": n_quads * steps / max(cpu_seconds, 1e-12)}
 
-    ours = figures(ours_times)
+    ours = figures(ours_times, n_q)
     ours.update(n_quads=n_q, n_cohesive=sim.mesh.n_cie, n_nodes=sim.mesh.n_nodes,
                 quad_integration_points=1, cohesive_integration_points=2)
-    aka.update(figures(akantu_times))
+    aka.update(figures(akantu_times, aka["n_quads"]))
     return {
         "available": True, "version": version, "n_quads": n_q, "steps": steps, "dt": sim.dt,
         "warmup": warmup, "ours": ours, "akantu": aka,
         "ratio": ours["element_steps_per_second"] / aka["element_steps_per_second"],
         "ratio_cpu": ours["element_steps_per_cpu_second"] / aka["element_steps_per_cpu_second"],
-        # equal steps in a pair of turns: the ratio of throughputs is that of the times
-        "chunk_ratios": [t_aka / t_ours for (_, t_ours, _), (_, t_aka, _)
+        # each pair of turns: the same steps, so the ratio of the throughputs in it
+        "chunk_ratios": [(n_q / t_ours) / (aka["n_quads"] / t_aka)
+                         for (_, t_ours, _), (_, t_aka, _)
                          in zip(ours_times, akantu_times, strict=True)],
         "same_mesh": (aka["n_quads"] == n_q and aka["n_cohesive"] == sim.mesh.n_cie
                       and aka["n_nodes"] == sim.mesh.n_nodes),

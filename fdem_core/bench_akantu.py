@@ -82,12 +82,8 @@ material cohesive_bilinear [
 """
 
 
-#: Prefix of the child's replies on its stdout (Akantu may print there too).
+#: Prefix of each reply of the child (a check that the parent reads a reply, not stray output).
 _REPLY = "@@fdem_akantu "
-
-
-def _reply(payload):
-    print(_REPLY + json.dumps(payload), flush=True)
 
 
 def _serve(npz_path):
@@ -95,8 +91,17 @@ def _serve(npz_path):
 
     Reads commands from stdin, one per line: ``steps N`` runs N steps and replies with their
     wall and CPU seconds; ``finish`` replies with the figures of the model and exits. Each
-    reply is one JSON line after :data:`_REPLY` on stdout.
+    reply is one JSON line after :data:`_REPLY` on the process's original stdout, which
+    carries nothing else: everything else written to stdout, by Python or by Akantu's C++
+    code, goes to stderr (file descriptor 1 is pointed there before Akantu is loaded).
     """
+    replies = os.fdopen(os.dup(1), "w", buffering=1)
+    os.dup2(2, 1)
+
+    def reply(payload):
+        replies.write(_REPLY + json.dumps(payload) + "\n")
+        replies.flush()
+
     import akantu as aka
 
     data = np.load(npz_path)
@@ -128,7 +133,7 @@ def _serve(npz_path):
     model.setTimeStep(float(data["dt"]))
     for _ in range(int(data["warmup"])):
         model.solveStep()
-    _reply({"ready": True})
+    reply({"ready": True})
     steps = 0
     for line in sys.stdin:
         command = line.split()
@@ -138,12 +143,12 @@ def _serve(npz_path):
             cpu = time.process_time()
             for _ in range(n):
                 model.solveStep()
-            _reply({"seconds": time.perf_counter() - start,
+            reply({"seconds": time.perf_counter() - start,
                     "cpu_seconds": time.process_time() - cpu})
             steps += n
         elif command[:1] == ["finish"]:
             displacement = np.array(model.getDisplacement())
-            _reply({
+            reply({
                 "version": (aka.__version__ if hasattr(aka, "__version__")
                             else akantu_available()),
                 "n_quads": int(n_quads), "n_cohesive": int(n_cohesive),
@@ -187,7 +192,7 @@ class AkantuSession:
         Longest wait for one reply of the child (s).
 
     Use it as a context manager (the child is ended on exit): :meth:`step` runs a chunk,
-    :meth:`finish` returns the figures of the model.
+    :meth:`finish` returns the figures of the model. POSIX only (``select`` on a pipe).
     """
 
     def __init__(self, position, element_nodes, velocity_gradient, centre, dt, warmup,
@@ -210,36 +215,41 @@ class AkantuSession:
                    MKL_NUM_THREADS="1", PYTHONPATH=path)
         # stderr to a file: a chatty child cannot fill a pipe nobody reads
         self._stderr = open(os.path.join(folder, "stderr.txt"), "w+")
-        self._proc = subprocess.Popen(
-            [sys.executable, "-m", "fdem_core.bench_akantu", npz], env=env, cwd=folder,
-            stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=self._stderr, text=True,
-            bufsize=1)
-        self._output = []
+        self._proc = None
         try:
+            self._proc = subprocess.Popen(
+                [sys.executable, "-m", "fdem_core.bench_akantu", npz], env=env, cwd=folder,
+                stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=self._stderr,
+                text=True, bufsize=1)
             self._read_reply()
         except BaseException:
             self.close()
             raise
 
+    def _failure(self, why) -> RuntimeError:
+        self._stderr.flush()
+        self._stderr.seek(0)
+        return RuntimeError(f"Akantu run failed ({why}):\n" + self._stderr.read()[-3000:])
+
     def _read_reply(self) -> dict:
-        deadline = time.monotonic() + self.timeout
-        while True:
-            remaining = deadline - time.monotonic()
-            ready, _, _ = select.select([self._proc.stdout], [], [], max(remaining, 0.0))
-            if not ready:
-                raise RuntimeError(f"Akantu gave no reply in {self.timeout:g} s")
-            line = self._proc.stdout.readline()
-            if not line:
-                self._stderr.seek(0)
-                raise RuntimeError("Akantu run failed:\n" + "".join(self._output)[-2000:]
-                                   + self._stderr.read()[-2000:])
-            if line.startswith(_REPLY):
-                return json.loads(line[len(_REPLY):])
-            self._output.append(line)
+        # The reply channel carries one line per command, written at once and flushed, so a
+        # line that select() announces is there whole (no half-line left in a buffer).
+        ready, _, _ = select.select([self._proc.stdout], [], [], self.timeout)
+        if not ready:
+            raise self._failure(f"no reply in {self.timeout:g} s")
+        line = self._proc.stdout.readline()
+        if not line:
+            raise self._failure("it stopped")
+        if not line.startswith(_REPLY):
+            raise self._failure(f"unexpected output {line[:200]!r}")
+        return json.loads(line[len(_REPLY):])
 
     def _command(self, text) -> dict:
-        self._proc.stdin.write(text + "\n")
-        self._proc.stdin.flush()
+        try:
+            self._proc.stdin.write(text + "\n")
+            self._proc.stdin.flush()
+        except BrokenPipeError:
+            raise self._failure("it stopped") from None
         return self._read_reply()
 
     def step(self, n: int) -> tuple[float, float]:
@@ -257,12 +267,19 @@ class AkantuSession:
 
     def close(self) -> None:
         """End the child (if still running) and remove its folder."""
-        if self._proc.poll() is None:
-            self._proc.kill()
-            self._proc.wait()
-        for stream in (self._proc.stdin, self._proc.stdout, self._stderr):
-            stream.close()
-        self._folder.cleanup()
+        try:
+            if self._proc is not None:
+                if self._proc.poll() is None:
+                    self._proc.kill()
+                    self._proc.wait()
+                for stream in (self._proc.stdin, self._proc.stdout):
+                    try:
+                        stream.close()
+                    except OSError:  # unflushed input to a child that is gone
+                        pass
+        finally:
+            self._stderr.close()
+            self._folder.cleanup()
 
     def __enter__(self):
         return self

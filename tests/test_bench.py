@@ -112,15 +112,69 @@ def test_akantu_runs_the_same_mesh(quick):
     assert comp["akantu"]["steps"] == comp["steps"]
     assert comp["akantu"]["finite"] and comp["akantu"]["max_displacement"] > 0
     assert comp["ratio"] > 0 and comp["ratio_cpu"] > 0
-    # the codes took turns, each timing its own steps: the ratio is that of the total times of
-    # equal steps, so it lies within the ratios of the pairs of turns
-    ratios = comp["chunk_ratios"]
-    assert len(ratios) > 1 and all(r > 0 for r in ratios)
-    assert comp["ratio"] == pytest.approx(comp["akantu"]["seconds"] / comp["ours"]["seconds"])
-    assert min(ratios) <= comp["ratio"] * (1 + 1e-12) and comp["ratio"] <= max(ratios) * (
-        1 + 1e-12)
+    assert len(comp["chunk_ratios"]) > 1 and all(r > 0 for r in comp["chunk_ratios"])
     assert any(line.startswith("Akantu ") and "ratio" in line and "taking turns" in line
                for line in lines)
+
+
+def test_the_akantu_comparison_takes_turns_and_counts_each_codes_elements(monkeypatch):
+    """With a stand-in for the Akantu child (this runs without Akantu): both codes warm up,
+    then run the same chunks by turns, each code first in every other pair, and Akantu's
+    throughput counts Akantu's elements."""
+    import fdem_core.bench_akantu as bench_akantu
+    from fdem_core.bench import akantu_comparison
+    from fdem_core.simulation import Simulation
+
+    calls = []
+
+    class StandIn:
+        def __init__(self, position, element_nodes, velocity_gradient, centre, dt, warmup,
+                     material, cohesive, delta_0):
+            calls.append(("akantu warm-up", warmup))
+            self.n_quads = 2 * len(element_nodes)  # not our count: the figures must use it
+            self.steps = 0
+
+        def __enter__(self):
+            return self
+
+        def __exit__(self, *exc):
+            pass
+
+        def step(self, n):
+            calls.append(("akantu", n))
+            self.steps += n
+            return 0.01 * n, 0.01 * n  # 10 ms per step
+
+        def finish(self):
+            return {"n_quads": self.n_quads, "n_cohesive": 0, "n_nodes": 0,
+                    "steps": self.steps, "quad_integration_points": 4,
+                    "cohesive_integration_points": 2, "setup_seconds": 0.0, "finite": True,
+                    "max_displacement": 1.0}
+
+    original_run = Simulation.run
+
+    def run(self, n_steps, *args, **kwargs):
+        calls.append(("ours", n_steps))
+        return original_run(self, n_steps, *args, **kwargs)
+
+    monkeypatch.setattr(bench_akantu, "AkantuSession", StandIn)
+    monkeypatch.setattr(bench_akantu, "akantu_available", lambda: "stand-in")
+    monkeypatch.setattr(Simulation, "run", run)
+    comp = akantu_comparison(50, steps=11, warmup=3, chunks=4)
+    assert calls[:2] == [("ours", 3), ("akantu warm-up", 3)]
+    turns = calls[2:]
+    assert len(turns) == 8 and sum(n for _, n in turns) == 2 * 11
+    for k in range(4):
+        first, second = turns[2 * k], turns[2 * k + 1]
+        assert first[1] == second[1]  # the same chunk for both
+        assert [first[0], second[0]] == (["ours", "akantu"] if k % 2 == 0 else
+                                         ["akantu", "ours"])
+    assert comp["akantu"]["steps"] == comp["steps"] == 11
+    n_akantu = 2 * comp["n_quads"]
+    assert comp["akantu"]["element_steps_per_second"] == pytest.approx(n_akantu / 0.01)
+    assert comp["ratio"] == pytest.approx(comp["ours"]["element_steps_per_second"]
+                                          / (n_akantu / 0.01))
+    assert len(comp["chunk_ratios"]) == 4 and not comp["same_mesh"]
 
 
 @pytest.mark.skipif(not HAS_AKANTU, reason="akantu (optional 'bench' extra) is not installed")
@@ -141,10 +195,12 @@ def test_akantu_session_steps_on_request_and_reports_a_failure():
         final = session.finish()
     assert final["steps"] == 5 and final["finite"] and final["max_displacement"] > 0
     assert final["n_quads"] == mesh.n_elements
-    # a child that stops says why
+    # a child that stops says why, and a stopped child is ended and cleaned up
     with AkantuSession(*args) as session:
-        with pytest.raises(RuntimeError, match="unknown command"):
+        with pytest.raises(RuntimeError, match="(?s)it stopped.*unknown command"):
             session._command("jump 3")
+        with pytest.raises(RuntimeError, match="it stopped"):
+            session.step(1)
 
 
 @pytest.mark.skipif(HAS_AKANTU, reason="akantu is installed: the comparison runs instead")

@@ -1,6 +1,7 @@
 """The driver's interruptions (growing the pair list, CIE failures) leave the run unchanged."""
 
 import numpy as np
+import pytest
 
 import fdem_core as fc
 from fdem_core.solver import BLOCK, cie_block_ranges
@@ -241,9 +242,6 @@ def test_a_non_finite_position_stops_the_run_naming_the_first_such_node():
     sim = fc.Simulation(fc.make_mesh(nodes, quads))
     sim.run(2)
     sim.velocity[7, 0] = np.nan
-    try:
-        sim.run(1)  # (one step: its neighbours' positions are still finite)
-    except fc.SimulationError as error:
-        assert "non-finite position of node 7 " in str(error)
-    else:
-        raise AssertionError("no SimulationError")
+    # (one step: its neighbours' positions are still finite)
+    with pytest.raises(fc.SimulationError, match="non-finite position of node 7 "):
+        sim.run(1)
