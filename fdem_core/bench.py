@@ -484,13 +484,16 @@ def akantu_comparison(n_quads: int, steps: int | None = None,
     }
 
 
-def profile_biaxial(n_quads: int, threads=(1, 2), steps: int = 100) -> dict:
+def profile_biaxial(n_quads: int, threads=(1, 2), steps: int = 100, chunk: int = 10) -> dict:
     """Where the time of the full breakable biaxial step goes.
 
     The biaxial case is built and warmed up as in :func:`time_case`, then stepped ``steps``
-    times with the contact-surface refreshes counted and timed, and the Verlet rebuilds counted;
-    every phase is then timed on its own in the final state
-    (:func:`fdem_core.bench_phases.phase_times`).
+    times in chunks of ``chunk`` steps with the contact-surface refreshes counted and timed and
+    the Verlet rebuilds counted; after each chunk every phase is timed on its own in the state
+    reached (:func:`fdem_core.bench_phases.phase_times`). The step and the phases are the
+    medians over the chunks: measured by turns, they see the same load of a shared machine,
+    so that the rest (step minus phases) is not the difference of measurements made minutes
+    apart.
 
     Returns
     -------
@@ -499,7 +502,8 @@ def profile_biaxial(n_quads: int, threads=(1, 2), steps: int = 100) -> dict:
         threads, not inflated by other work on the machine): ``step_seconds`` (measured, per
         step), ``phases`` (seconds per step: bulk, cohesive, gather, contact_narrow,
         integration, contact_broad amortised over the measured rebuild interval, refresh) and
-        ``rest`` (measured minus the phases); plus ``rebuilds``, ``refreshes``, ``pairs``.
+        ``rest`` (measured minus the phases); plus ``rebuilds``, ``refreshes``, ``pairs``,
+        ``chunks``.
     """
     import numba
 
@@ -509,7 +513,8 @@ def profile_biaxial(n_quads: int, threads=(1, 2), steps: int = 100) -> dict:
     sim.run(_BIAXIAL_WARMUP)
     saved = numba.get_num_threads()
     out = {"n_quads": sim.mesh.n_elements, "n_cie": sim.mesh.n_cie, "steps": steps,
-           "by_threads": []}
+           "chunk": chunk, "by_threads": []}
+    names = ("bulk", "cohesive", "gather", "contact_narrow", "integration")
     for count in threads:
         count = max(1, min(int(count), numba.config.NUMBA_NUM_THREADS))
         run_sim = copy.deepcopy(sim)
@@ -517,36 +522,41 @@ def profile_biaxial(n_quads: int, threads=(1, 2), steps: int = 100) -> dict:
         # The phases run on the threads the driver itself would use on this model.
         work = run_sim.mesh.n_elements + run_sim.mesh.n_cie
         numba.set_num_threads(max(1, min(count, work // run_sim.items_per_thread)))
+        step_rounds, phase_rounds = [], []
         try:
             rebuilds = 0
-            chunk = 10
             last = run_sim._build_position.copy()
-            start = time.perf_counter()
-            cpu = time.process_time()
-            for _ in range(steps // chunk):
+            for _ in range(max(1, steps // chunk)):
+                start = time.perf_counter()
+                cpu = time.process_time()
                 run_sim.run(chunk)
+                step_rounds.append(((time.perf_counter() - start) / chunk,
+                                    (time.process_time() - cpu) / chunk))
                 # A rebuild refreshes the build positions; at most one per chunk is seen.
                 if (run_sim._build_position.shape != last.shape
                         or not np.array_equal(run_sim._build_position, last)):
                     rebuilds += 1
                     last = run_sim._build_position.copy()
-            done = chunk * (steps // chunk)
-            measured = {"wall": (time.perf_counter() - start) / done,
-                        "cpu": (time.process_time() - cpu) / done}
-            refresh_cpu = counter.cpu_seconds
-            phases = phase_times(run_sim, repeats=20)
+                phase_rounds.append(phase_times(run_sim, repeats=4))
         finally:
             numba.set_num_threads(saved)
+        done = chunk * len(step_rounds)
+        refresh_cpu = counter.cpu_seconds
+        broad = tuple(float(np.median([r["contact_broad"][k] for r in phase_rounds]))
+                      for k in range(2))
         entry = {"threads": count, "rebuilds": rebuilds, "refreshes": counter.calls,
-                 "broad_seconds_per_call": phases["contact_broad"][0], "pairs": phases["pairs"],
-                 "element_steps_per_second": run_sim.mesh.n_elements / measured["wall"]}
+                 "chunks": len(step_rounds), "broad_seconds_per_call": broad[0],
+                 "pairs": phase_rounds[-1]["pairs"]}
         for k, clock in enumerate(("wall", "cpu")):
-            per_step = {name: phases[name][k] for name in ("bulk", "cohesive", "gather",
-                                                          "contact_narrow", "integration")}
-            per_step["contact_broad"] = phases["contact_broad"][k] * rebuilds / done
+            step_seconds = float(np.median([r[k] for r in step_rounds]))
+            per_step = {name: float(np.median([r[name][k] for r in phase_rounds]))
+                        for name in names}
+            per_step["contact_broad"] = broad[k] * rebuilds / done
             per_step["refresh"] = (counter.seconds if clock == "wall" else refresh_cpu) / done
-            entry[clock] = {"step_seconds": measured[clock], "phases": per_step,
-                            "rest": measured[clock] - sum(per_step.values())}
+            entry[clock] = {"step_seconds": step_seconds, "phases": per_step,
+                            "rest": step_seconds - sum(per_step.values())}
+        entry["element_steps_per_second"] = run_sim.mesh.n_elements / entry["wall"][
+            "step_seconds"]
         out["by_threads"].append(entry)
     return out
 
@@ -891,16 +901,19 @@ def write_report(path: str, results: dict, command: str) -> None:
         lines.append("Not run.")
     else:
         lines += [f"{prof['n_quads']} quads, {prof['n_cie']} CIEs, {prof['steps']} steps after "
-                  "the warm-up. Each phase is timed on its own (same kernels and loops as the "
-                  "driver, `fdem_core/bench_phases.py`) in the final state; the broad phase "
+                  f"the warm-up, in chunks of {prof['chunk']} steps. After each "
+                  "chunk each phase is timed on its own (same kernels and loops as the "
+                  "driver, `fdem_core/bench_phases.py`) in the state reached; the step and the "
+                  "phases are the medians over the chunks (measured by turns, under the same "
+                  "load of the machine). The broad phase "
                   "is amortised over the rebuilds seen, the contact-surface refreshes (Python, "
                   "after CIE failures) are timed during the run. `rest` = measured step minus "
                   "the phases: what the phase loops leave out (the contact scatter and wall "
                   "sums, which are serial; the Verlet check, the clearing of the contact "
                   "forces, the per-node dissipation sums and pair-history copy, the dashpot "
-                  "works, external work, the Python call of the driver) and, in wall time, the "
-                  "noise between the separate "
-                  "measurements. On this shared machine read the CPU rows for the split.", "",
+                  "works, external work, the Python call of the driver and its last, recording "
+                  "step, once per chunk) and what the medians of the separate measurements "
+                  "leave. On this shared machine read the CPU rows for the split.", "",
                   "| threads | clock | measured ms/step | " + " | ".join(
                       prof["by_threads"][0]["wall"]["phases"]) + " | rest | element-steps/s |",
                   "|---|---|---|" + "---|" * (len(prof["by_threads"][0]["wall"]["phases"]) + 2)]

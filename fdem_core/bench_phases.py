@@ -27,6 +27,7 @@ checks) and the Python work between driver calls (contact-surface refreshes afte
 from __future__ import annotations
 
 import copy
+import math
 import time
 
 import numpy as np
@@ -149,9 +150,21 @@ def _integration_phase(repeats, dt, position, velocity, velocity_previous, mass,
                 velocity[i, d] = velocity[i, d] + dt * force[i, d] / mass[i]
 
 
+#: Shortest timed interval (s). The CPU time of a thread other than the caller is brought up
+#: to date by the kernel at its scheduler ticks (a few ms apart), so over a shorter interval the
+#: process's CPU time misses most of a second thread's work (2-thread phases read as if one
+#: thread had run them).
+MIN_TIMED_SECONDS = 0.05
+
+
 def _timed(function, repeats, *args):
-    """(wall, CPU) seconds per call; CPU time is not inflated by other work on the machine."""
+    """(wall, CPU) seconds per call, over at least ``repeats`` calls and
+    :data:`MIN_TIMED_SECONDS`; CPU time is not inflated by other work on the machine."""
+    start = time.perf_counter()
     function(1, *args)  # compile or load, and warm the caches
+    once = time.perf_counter() - start
+    if once < MIN_TIMED_SECONDS / max(repeats, 1):
+        repeats = int(math.ceil(MIN_TIMED_SECONDS / max(once, 1e-9)))
     start = time.perf_counter()
     cpu = time.process_time()
     function(repeats, *args)
@@ -167,7 +180,8 @@ def phase_times(sim, repeats: int = 20) -> dict:
         A model that has run at least one step (so that its pair list exists). It is not
         changed: the phases that write state work on copies.
     repeats : int
-        Calls timed per phase (after one untimed call).
+        Calls timed per phase (after one untimed call); more where they would take less than
+        :data:`MIN_TIMED_SECONDS`.
 
     Returns
     -------
@@ -250,10 +264,12 @@ def phase_times(sim, repeats: int = 20) -> dict:
     out["pairs"] = int(_build_candidates(*args))
     start = time.perf_counter()
     cpu = time.process_time()
-    for _ in range(repeats):
+    calls = 0
+    while calls < repeats or time.perf_counter() - start < MIN_TIMED_SECONDS:
         _build_candidates(*args)
-    out["contact_broad"] = ((time.perf_counter() - start) / repeats,
-                            (time.process_time() - cpu) / repeats)
+        calls += 1
+    out["contact_broad"] = ((time.perf_counter() - start) / calls,
+                            (time.process_time() - cpu) / calls)
     out["integration"] = _timed(_integration_phase, repeats, 0.0, sim.position.copy(),
                                 sim.velocity.copy(), np.zeros_like(sim.velocity), sim.mass,
                                 sim._internal_force)

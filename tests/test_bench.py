@@ -91,6 +91,8 @@ def test_quick_benchmark_figures_are_consistent(quick):
     per = {r["case"]: r["bytes_per_element"] for r in results["cases"]}
     assert per["breakable"] > per["unbreakable"]
     for entry in results["profile"]["by_threads"]:
+        # the step and the phases were measured by turns, chunk after chunk
+        assert entry["chunks"] == results["profile"]["steps"] // results["profile"]["chunk"] > 1
         for clock in ("wall", "cpu"):
             prof = entry[clock]
             assert set(prof["phases"]) == {"bulk", "cohesive", "gather", "contact_narrow",
