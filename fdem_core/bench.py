@@ -220,6 +220,22 @@ def _spread(values) -> str:
             f"max {max(values):.2f})")
 
 
+def _chunk_sizes(steps: int, chunks: int) -> list[int]:
+    """``steps`` split into at most ``chunks`` near-equal chunks of at least 2 steps (a chunk
+    also pays a ``run()`` call), in which the runs compared take turns."""
+    n_chunks = max(1, min(chunks, steps // 2))
+    bounds = np.linspace(0, steps, n_chunks + 1).astype(int)
+    return [int(b - a) for a, b in zip(bounds[:-1], bounds[1:], strict=True)]
+
+
+def _timed_run(sim, n_steps: int) -> tuple[float, float]:
+    """Run ``n_steps`` steps of ``sim``; their (wall, CPU) seconds."""
+    start = time.perf_counter()
+    cpu = time.process_time()
+    sim.run(n_steps)
+    return time.perf_counter() - start, time.process_time() - cpu
+
+
 def _steps_for(n_quads: int, element_steps: float, min_steps: int = 10) -> int:
     return max(min_steps, int(round(element_steps / max(n_quads, 1))))
 
@@ -286,18 +302,12 @@ def time_case(case: str, n_quads: int, threads=(1, 2), element_steps=DEFAULT_ELE
     damage_before = sim.cie_damage.copy()
     # The steps are run in chunks, the thread counts taking turns, so that every count sees
     # the same background load of a shared machine; the best chunk is the least disturbed.
-    n_chunks = max(1, min(chunks, steps // 2))
-    bounds = np.linspace(0, steps, n_chunks + 1).astype(int)
     chunk_seconds = [[] for _ in counts]
     try:
-        for a, b in zip(bounds[:-1], bounds[1:], strict=True):
+        for n in _chunk_sizes(steps, chunks):
             for j, (count, run_sim) in enumerate(zip(counts, sims, strict=True)):
                 numba.set_num_threads(count)
-                start = time.perf_counter()
-                cpu = time.process_time()
-                run_sim.run(int(b - a))
-                chunk_seconds[j].append((int(b - a), time.perf_counter() - start,
-                                         time.process_time() - cpu))
+                chunk_seconds[j].append((n, *_timed_run(run_sim, n)))
     finally:
         numba.set_num_threads(saved)
     runs = []
@@ -430,9 +440,6 @@ def akantu_comparison(n_quads: int, steps: int | None = None,
         material.youngs_modulus, material.poisson_ratio, 1.5e-3, cohesive.penalty_factor)[0])
     delta_0 = cohesive.tensile_strength / kn0
     saved = numba.get_num_threads()
-    # (at least 2 steps per chunk, as in time_case: a chunk also pays a run() call)
-    n_chunks = max(1, min(chunks, steps // 2))
-    bounds = np.linspace(0, steps, n_chunks + 1).astype(int)
     ours_times, akantu_times = [], []
     try:
         numba.set_num_threads(1)
@@ -442,18 +449,15 @@ def akantu_comparison(n_quads: int, steps: int | None = None,
                            material, cohesive, delta_0) as session:
 
             def ours_turn(n):
-                start = time.perf_counter()
-                cpu = time.process_time()
-                sim.run(n)
-                ours_times.append((n, time.perf_counter() - start, time.process_time() - cpu))
+                ours_times.append((n, *_timed_run(sim, n)))
 
             def akantu_turn(n):
                 akantu_times.append((n, *session.step(n)))
 
-            for k, (a, b) in enumerate(zip(bounds[:-1], bounds[1:], strict=True)):
+            for k, n in enumerate(_chunk_sizes(steps, chunks)):
                 for turn in ((ours_turn, akantu_turn) if k % 2 == 0 else
                              (akantu_turn, ours_turn)):
-                    turn(int(b - a))
+                    turn(n)
             aka = session.finish()
     finally:
         numba.set_num_threads(saved)
@@ -527,11 +531,8 @@ def profile_biaxial(n_quads: int, threads=(1, 2), steps: int = 100, chunk: int =
             rebuilds = 0
             last = run_sim._build_position.copy()
             for _ in range(max(1, steps // chunk)):
-                start = time.perf_counter()
-                cpu = time.process_time()
-                run_sim.run(chunk)
-                step_rounds.append(((time.perf_counter() - start) / chunk,
-                                    (time.process_time() - cpu) / chunk))
+                wall, cpu = _timed_run(run_sim, chunk)
+                step_rounds.append((wall / chunk, cpu / chunk))
                 # A rebuild refreshes the build positions; at most one per chunk is seen.
                 if (run_sim._build_position.shape != last.shape
                         or not np.array_equal(run_sim._build_position, last)):
@@ -626,9 +627,9 @@ def run_benchmark(sizes=DEFAULT_SIZES, cases=CASES, threads=(1, 2),
             by_size = {r["n_quads"]: r for r in results["cases"] if r["case"] == "breakable"}
             for size in sizes:
                 # the steps of the breakable case at this size, so the runs are as long
-                ours = by_size.get(build_size(size))
-                comp_res = akantu_comparison(size, steps=None if ours is None else (
-                    ours["steps"]), element_steps=element_steps)
+                breakable = by_size.get(build_size(size))
+                comp_res = akantu_comparison(size, steps=None if breakable is None else (
+                    breakable["steps"]), element_steps=element_steps)
                 results["akantu"].append(comp_res)
                 a = comp_res["akantu"]
                 o = comp_res["ours"]

@@ -157,6 +157,12 @@ def _integration_phase(repeats, dt, position, velocity, velocity_previous, mass,
 MIN_TIMED_SECONDS = 0.05
 
 
+def _broad_phase(repeats, *args):
+    # One rebuild of the pair list (serial, as in the driver), ``repeats`` times.
+    for _ in range(repeats):
+        _build_candidates(*args)
+
+
 def _timed(function, repeats, *args):
     """(wall, CPU) seconds per call, over at least ``repeats`` calls and
     :data:`MIN_TIMED_SECONDS`; CPU time is not inflated by other work on the machine."""
@@ -262,14 +268,7 @@ def phase_times(sim, repeats: int = 20) -> dict:
             sim._edge_cie, sim.mesh.cie_elements, sim.cie_state.cie_released,
             sim._verlet_margin, new_node, new_seg)
     out["pairs"] = int(_build_candidates(*args))
-    start = time.perf_counter()
-    cpu = time.process_time()
-    calls = 0
-    while calls < repeats or time.perf_counter() - start < MIN_TIMED_SECONDS:
-        _build_candidates(*args)
-        calls += 1
-    out["contact_broad"] = ((time.perf_counter() - start) / calls,
-                            (time.process_time() - cpu) / calls)
+    out["contact_broad"] = _timed(_broad_phase, repeats, *args)
     out["integration"] = _timed(_integration_phase, repeats, 0.0, sim.position.copy(),
                                 sim.velocity.copy(), np.zeros_like(sim.velocity), sim.mass,
                                 sim._internal_force)

@@ -70,6 +70,7 @@ from .parameters import parameters_from_config
 from .run_file import (Snapshot, breakage_and_energy, run_dataset, stored_energy,
                        take_snapshot, write_run)
 from .simulation import Simulation, SimulationError
+from .solver import _first_non_finite
 from .threads import configured_threads
 
 __all__ = ["BiaxialTest", "RunHealthError", "run_biaxial", "axial_strain_rate"]
@@ -706,9 +707,9 @@ def _run_phases(test, run_id, checkpoint, label, report, start, steps_at_start,
                    f"{test.final_axial_strain}, q = {test.records['deviatoric_stress'][-1]:.4g} "
                    f"Pa, {rate:,.0f} steps/s, about {left / 60:.1f} min left")
     except SimulationError as error:
-        bad = np.flatnonzero(~np.isfinite(sim.position).all(axis=1))
-        where = (f"; first non-finite node {int(bad[0])} of particle "
-                 f"{int(sim.node_body[bad[0]])}" if len(bad) else "")
+        bad = _first_non_finite(sim.position)
+        where = (f"; first non-finite node {bad} of particle {int(sim.node_body[bad])}"
+                 if bad >= 0 else "")
         raise RunHealthError(f"{label}: {error}{where}; the last checkpoint is kept") from error
     except RunHealthError as error:
         raise RunHealthError(f"{label}: {error}; the last checkpoint is kept") from error

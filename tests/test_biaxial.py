@@ -445,3 +445,27 @@ def test_weak_grains_break_with_every_failed_cie_between_gi_and_gii(tmp_path):
     assert np.all(per_length >= g1 * (1 - 1e-9)) and np.all(per_length <= g2 * (1 + 1e-9))
     # CIEs that softened without failing dissipated less than the most a failed one may
     assert np.all(per_cie[~failed] < g2 * length[~failed])
+
+
+def test_a_run_that_blows_up_names_the_first_non_finite_node_and_its_particle():
+    from fdem_core.biaxial import RunHealthError, _run_phases
+
+    nodes, quads = fc.mesh_disc(0.01, 0.01 / 4)
+    mesh = fc.combine_meshes([(nodes, quads), (nodes + [0.03, 0.0], quads)])
+    sim = fc.Simulation(mesh)
+    bad = len(nodes) + 5  # a node of the second particle
+
+    class BlowsUp:
+        phase = "shear"
+
+        def __init__(self):
+            self.sim = sim
+
+        def advance(self):
+            sim.position[bad + 3, 1] = np.inf
+            sim.position[bad, 0] = np.nan
+            raise fc.SimulationError("non-finite positions")
+
+    with pytest.raises(RunHealthError, match=rf"first non-finite node {bad} of particle 1;"):
+        _run_phases(BlowsUp(), "run", "unused.ckpt", "label", lambda *a, **k: None,
+                    time.perf_counter(), 0, 0)
