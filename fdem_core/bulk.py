@@ -118,53 +118,81 @@ def _quad_forces(first, last, position, velocity, element_nodes, shape_gradient,
     Plain (not parallel) so that the driver can call it on blocks of elements inside its
     ``prange`` loop (one call per block: a call costs more than an element).
     """
-    for e in range(first, last):
-        element_lambda = lame_lambda[e]
-        element_mu = shear_modulus[e]
-        area = element_area[e]
-        n0 = element_nodes[e, 0]
-        x0 = position[n0, 0]
-        y0 = position[n0, 1]
-        vx0 = velocity[n0, 0]
-        vy0 = velocity[n0, 1]
+    # Flat views of the block, indexed from 0: with literal row lengths, and element indices the
+    # compiler knows are not negative, an address is a shift and an add (not a multiply by a
+    # row length reloaded from the array, and a wraparound test). The corners are written out,
+    # so each element's gradients and hourglass vector are loaded once. The same arithmetic in
+    # the same order as loops over the corners of two-dimensional arrays (the same bits), in
+    # about 0.85 of the time.
+    n_block = last - first
+    nodes = element_nodes[first:last].reshape(-1)
+    flat_position = position.reshape(-1)
+    flat_velocity = velocity.reshape(-1)
+    gradient = shape_gradient[first:last].reshape(-1)
+    hourglass = hourglass_vector[first:last].reshape(-1)
+    force = element_force[first:last].reshape(-1)
+    block_lambda = lame_lambda[first:last]
+    block_mu = shear_modulus[first:last]
+    block_area = element_area[first:last]
+    block_damping_energy = element_damping_energy[first:last]
+    for i in range(n_block):
+        e = first + i
+        element_lambda = block_lambda[i]
+        element_mu = block_mu[i]
+        area = block_area[i]
+        # offsets of the corners' x in the flat position and velocity arrays
+        n0 = 2 * nodes[4 * i]
+        n1 = 2 * nodes[4 * i + 1]
+        n2 = 2 * nodes[4 * i + 2]
+        n3 = 2 * nodes[4 * i + 3]
+        b00 = gradient[8 * i]
+        b01 = gradient[8 * i + 1]
+        b10 = gradient[8 * i + 2]
+        b11 = gradient[8 * i + 3]
+        b20 = gradient[8 * i + 4]
+        b21 = gradient[8 * i + 5]
+        b30 = gradient[8 * i + 6]
+        b31 = gradient[8 * i + 7]
+        g0 = hourglass[4 * i]
+        g1 = hourglass[4 * i + 1]
+        g2 = hourglass[4 * i + 2]
+        g3 = hourglass[4 * i + 3]
 
-        # Gradients from positions relative to corner 0. Since sum_a B_a = 0 and sum_a gamma_a = 0
-        # this equals sum_a x_a B_a, without the cancellation of large absolute coordinates.
-        f00 = 0.0
-        f01 = 0.0
-        f10 = 0.0
-        f11 = 0.0
-        fd00 = 0.0
-        fd01 = 0.0
-        fd10 = 0.0
-        fd11 = 0.0
-        q0 = 0.0
-        q1 = 0.0
-        qd0 = 0.0
-        qd1 = 0.0
-        grad_sq = 0.0
-        for a in range(4):
-            node = element_nodes[e, a]
-            dx = position[node, 0] - x0
-            dy = position[node, 1] - y0
-            dvx = velocity[node, 0] - vx0
-            dvy = velocity[node, 1] - vy0
-            b0 = shape_gradient[e, a, 0]
-            b1 = shape_gradient[e, a, 1]
-            g = hourglass_vector[e, a]
-            f00 += dx * b0
-            f01 += dx * b1
-            f10 += dy * b0
-            f11 += dy * b1
-            fd00 += dvx * b0
-            fd01 += dvx * b1
-            fd10 += dvy * b0
-            fd11 += dvy * b1
-            q0 += g * dx
-            q1 += g * dy
-            qd0 += g * dvx
-            qd1 += g * dvy
-            grad_sq += b0 * b0 + b1 * b1
+        # Positions and velocities relative to corner 0. Since sum_a B_a = 0 and
+        # sum_a gamma_a = 0, F = sum_a x_a B_a is the sum over corners 1-3 of these, without the
+        # cancellation of large absolute coordinates (corner 0 adds exactly nothing).
+        x0 = flat_position[n0]
+        y0 = flat_position[n0 + 1]
+        vx0 = flat_velocity[n0]
+        vy0 = flat_velocity[n0 + 1]
+        dx1 = flat_position[n1] - x0
+        dy1 = flat_position[n1 + 1] - y0
+        dx2 = flat_position[n2] - x0
+        dy2 = flat_position[n2 + 1] - y0
+        dx3 = flat_position[n3] - x0
+        dy3 = flat_position[n3 + 1] - y0
+        dvx1 = flat_velocity[n1] - vx0
+        dvy1 = flat_velocity[n1 + 1] - vy0
+        dvx2 = flat_velocity[n2] - vx0
+        dvy2 = flat_velocity[n2 + 1] - vy0
+        dvx3 = flat_velocity[n3] - vx0
+        dvy3 = flat_velocity[n3 + 1] - vy0
+        # deformation gradient F, its rate Fdot, hourglass modes q, qdot
+        f00 = dx1 * b10 + dx2 * b20 + dx3 * b30
+        f01 = dx1 * b11 + dx2 * b21 + dx3 * b31
+        f10 = dy1 * b10 + dy2 * b20 + dy3 * b30
+        f11 = dy1 * b11 + dy2 * b21 + dy3 * b31
+        fd00 = dvx1 * b10 + dvx2 * b20 + dvx3 * b30
+        fd01 = dvx1 * b11 + dvx2 * b21 + dvx3 * b31
+        fd10 = dvy1 * b10 + dvy2 * b20 + dvy3 * b30
+        fd11 = dvy1 * b11 + dvy2 * b21 + dvy3 * b31
+        q0 = g1 * dx1 + g2 * dx2 + g3 * dx3
+        q1 = g1 * dy1 + g2 * dy2 + g3 * dy3
+        qd0 = g1 * dvx1 + g2 * dvx2 + g3 * dvx3
+        qd1 = g1 * dvy1 + g2 * dvy2 + g3 * dvy3
+        # (grouped per corner, as a loop over the corners adds them)
+        grad_sq = ((b00 * b00 + b01 * b01) + (b10 * b10 + b11 * b11)
+                   + (b20 * b20 + b21 * b21) + (b30 * b30 + b31 * b31))
 
         # Green strain (symmetric; E_zz = 0 in plane strain).
         e00 = 0.5 * (f00 * f00 + f10 * f10 - 1.0)
@@ -203,12 +231,14 @@ def _quad_forces(first, last, position, velocity, element_nodes, shape_gradient,
                                / 24.0 * area * grad_sq)
         hg0 = hourglass_stiffness * (q0 + damping_beta * qd0)
         hg1 = hourglass_stiffness * (q1 + damping_beta * qd1)
-        for a in range(4):
-            b0 = shape_gradient[e, a, 0]
-            b1 = shape_gradient[e, a, 1]
-            g = hourglass_vector[e, a]
-            element_force[e, a, 0] = area * (pt00 * b0 + pt01 * b1) + hg0 * g
-            element_force[e, a, 1] = area * (pt10 * b0 + pt11 * b1) + hg1 * g
+        force[8 * i] = area * (pt00 * b00 + pt01 * b01) + hg0 * g0
+        force[8 * i + 1] = area * (pt10 * b00 + pt11 * b01) + hg1 * g0
+        force[8 * i + 2] = area * (pt00 * b10 + pt01 * b11) + hg0 * g1
+        force[8 * i + 3] = area * (pt10 * b10 + pt11 * b11) + hg1 * g1
+        force[8 * i + 4] = area * (pt00 * b20 + pt01 * b21) + hg0 * g2
+        force[8 * i + 5] = area * (pt10 * b20 + pt11 * b21) + hg1 * g2
+        force[8 * i + 6] = area * (pt00 * b30 + pt01 * b31) + hg0 * g3
+        force[8 * i + 7] = area * (pt10 * b30 + pt11 * b31) + hg1 * g3
 
         if record:
             # Cauchy stress of the elastic part, sigma = P F^T / det F.
@@ -224,7 +254,7 @@ def _quad_forces(first, last, position, velocity, element_nodes, shape_gradient,
         # is non-negative by construction for a positive-definite elasticity tensor.
         damping_power = (area * (sd00 * ed00 + sd11 * ed11 + 2.0 * sd01 * ed01)
                          + damping_beta * hourglass_stiffness * (qd0 * qd0 + qd1 * qd1))
-        element_damping_energy[e] += damping_power * dt
+        block_damping_energy[i] += damping_power * dt
         if record:
             element_damping_power[e] = damping_power
 
