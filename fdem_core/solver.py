@@ -148,25 +148,31 @@ def _gathered_forces(first, last, node_elem_ptr, node_elem_entry, node_cie_ptr, 
     ``i % 4`` of element ``i // 4`` and of no other (a breakable mesh from
     :func:`fdem_core.mesh.insert_cohesive_elements`), so its element entry is ``i`` and the
     element incidence is not read (the same sum)."""
-    element_corners = element_force.reshape((-1, 2))
-    cie_corners = cie_force.reshape((-1, 2))
-    for i in range(first, last):
+    # Flat views, with the block's nodes indexed from 0: with literal row lengths and indices
+    # the compiler knows are not negative, an address is a shift and an add (1.3x as fast as
+    # two-dimensional indexing of these arrays).
+    element_corners = element_force.reshape(-1)
+    cie_corners = cie_force.reshape(-1)
+    block_force = internal_force[first:last].reshape(-1)
+    block_cie_ptr = node_cie_ptr[first:last + 1]
+    for j in range(last - first):
+        i = first + j
         fx = 0.0
         fy = 0.0
         if own_corner:
-            fx += element_corners[i, 0]
-            fy += element_corners[i, 1]
+            fx += element_corners[2 * i]
+            fy += element_corners[2 * i + 1]
         else:
             for q in range(node_elem_ptr[i], node_elem_ptr[i + 1]):
-                entry = node_elem_entry[q]
-                fx += element_corners[entry, 0]
-                fy += element_corners[entry, 1]
-        for q in range(node_cie_ptr[i], node_cie_ptr[i + 1]):
-            entry = node_cie_entry[q]
-            fx += cie_corners[entry, 0]
-            fy += cie_corners[entry, 1]
-        internal_force[i, 0] = fx
-        internal_force[i, 1] = fy
+                entry = 2 * node_elem_entry[q]
+                fx += element_corners[entry]
+                fy += element_corners[entry + 1]
+        for q in range(block_cie_ptr[j], block_cie_ptr[j + 1]):
+            entry = 2 * node_cie_entry[q]
+            fx += cie_corners[entry]
+            fy += cie_corners[entry + 1]
+        block_force[2 * j] = fx
+        block_force[2 * j + 1] = fy
 
 
 @njit(parallel=True, cache=True)
@@ -406,12 +412,30 @@ def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild, first_is_n
                     dw += dt * (applied_force[i, 0] * velocity[i, 0]
                                 + applied_force[i, 1] * velocity[i, 1])
                 work_accumulator[0] += dw
-        # 6. Velocity update, supports, local damping.
+        # 6. Velocity update, supports, local damping. v_{n-1/2} is kept for every node only
+        # in the last step of a call, where all of it is read (the kinetic energy at x_n, the
+        # unbalanced force of the biaxial protocol; a run's last driver call records). In the
+        # other steps only the contact nodes (dashpot works) and the supports (reactions) read
+        # it, and the other nodes' 16 bytes per step are not written.
+        if not record:
+            for j in prange(n_contact):
+                node = contact_nodes[j]
+                velocity_previous[node, 0] = velocity[node, 0]
+                velocity_previous[node, 1] = velocity[node, 1]
+            for j in range(fixed_nodes.shape[0]):
+                node = fixed_nodes[j]
+                velocity_previous[node, 0] = velocity[node, 0]
+                velocity_previous[node, 1] = velocity[node, 1]
         for i in prange(n_nodes):
             for d in range(2):
-                force = applied_force[i, d] + contact_force[i, d] - internal_force[i, d]
+                # (the applied loads are read only if there are any: 16 bytes per node)
+                if has_applied_force:
+                    force = applied_force[i, d] + contact_force[i, d] - internal_force[i, d]
+                else:
+                    force = contact_force[i, d] - internal_force[i, d]
                 v_old = velocity[i, d]
-                velocity_previous[i, d] = v_old
+                if record:
+                    velocity_previous[i, d] = v_old
                 if fixed[i, d]:
                     velocity[i, d] = prescribed_velocity[i, d]
                     continue

@@ -1,5 +1,7 @@
 """The driver's interruptions (growing the pair list, CIE failures) leave the run unchanged."""
 
+import copy
+
 import numpy as np
 import pytest
 
@@ -174,21 +176,63 @@ def test_the_cie_order_does_not_change_what_each_cie_sees():
 
 def test_stresses_and_stored_energies_read_the_same_after_one_call_or_many():
     """The driver writes stresses, stored energies and intact CIE tractions in the last step of
-    a call only; a run in one call (interrupted inside by CIE failures, which refresh the
-    contact surfaces) must end in the state of the same run in calls of one step each, which
-    record every step."""
+    a call only, and the previous velocity of every node only then (in the other steps, only
+    that of the contact nodes and the supports, which the step reads); a run in one call
+    (interrupted inside by CIE failures, which refresh the contact surfaces) must end in the
+    state of the same run in calls of one step each, which record every step."""
     one_call = _crushed_disc(2500, then=500, chunk=500)
-    step_by_step = _crushed_disc(2500, then=500, chunk=1)
+    step_by_step = _crushed_disc(1, then=2999, chunk=1)
     assert one_call.cie_failed.sum() > 0 and one_call.step == step_by_step.step == 3000
     assert np.all(one_call.cie_state.cie_failure_step[one_call.cie_failed] > 0)
     assert np.any(one_call.cie_state.cie_failure_step > 2500)  # failures inside the one call
     assert np.abs(one_call.element_stress).max() > 0.0
-    for name in ("position", "velocity", "element_stress", "element_strain_energy"):
+    for name in ("position", "velocity", "velocity_previous", "element_stress",
+                 "element_strain_energy"):
         np.testing.assert_array_equal(getattr(one_call, name), getattr(step_by_step, name),
                                       err_msg=name)
     for name in one_call.cie_state.__dataclass_fields__:
         np.testing.assert_array_equal(getattr(one_call.cie_state, name),
                                       getattr(step_by_step.cie_state, name), err_msg=name)
+    assert one_call.energy() == step_by_step.energy()
+    # and after a call of many steps the previous velocity is that before its last step
+    ahead = copy.deepcopy(one_call)
+    ahead.run(49)
+    one_call.run(50)
+    np.testing.assert_array_equal(one_call.velocity_previous, ahead.velocity)
+
+
+def _pulled_block(chunk):
+    """A block fixed at its base and pulled at its top and at an anchor inside it (a supported
+    node that is not a contact node), whose speeds change between two runs of 200 steps; the
+    second run in calls of ``chunk`` steps."""
+    nodes, quads = fc.mesh_rectangle(0.01, 0.01, 4, 4)
+    mesh = fc.make_mesh(nodes, quads)
+    sim = fc.Simulation(mesh)
+    x, y = mesh.reference_position.T
+    sim.fix_nodes(np.flatnonzero(np.isclose(y, 0.0)), "xy")
+    top = np.flatnonzero(np.isclose(y, 0.01))
+    anchor = np.flatnonzero(np.isclose(x, 0.005) & np.isclose(y, 0.005))
+    assert anchor.size == 1 and anchor[0] not in sim._contact_nodes
+    sim.fix_nodes(top, "y", velocity=(0.0, 0.1))
+    sim.fix_nodes(anchor, "y", velocity=(0.0, 0.05))
+    sim.run(200)
+    sim.fix_nodes(top, "y", velocity=(0.0, 0.3))
+    sim.fix_nodes(anchor, "y", velocity=(0.0, 0.15))
+    for _ in range(200 // chunk):
+        sim.run(chunk)
+    return sim
+
+
+def test_supports_react_the_same_to_a_change_of_speed_in_one_call_or_many():
+    """A support's reaction reads its velocity before the step, which the driver keeps for the
+    supported nodes in every step (for the other nodes in the last step of a call only):
+    :meth:`Simulation.fix_nodes` changing the speed between calls must not show as an impulse
+    in a call of many steps that a call of one step does not see."""
+    one_call = _pulled_block(200)
+    step_by_step = _pulled_block(1)
+    assert np.abs(one_call.support_reaction).max() > 0.0
+    np.testing.assert_array_equal(one_call.support_reaction, step_by_step.support_reaction)
+    np.testing.assert_array_equal(one_call.velocity_previous, step_by_step.velocity_previous)
     assert one_call.energy() == step_by_step.energy()
 
 
