@@ -101,6 +101,25 @@ def _quad_geometry(reference_position, element_nodes, shape_gradient, element_ar
 
 
 @njit(cache=True)
+def _relative_to_corner_0(flat, n0, n1, n2, n3):
+    """Vectors (x, y) from corner 0 to corners 1, 2, 3 in the flat array ``flat`` of nodal
+    vectors, whose x components are at offsets ``n0`` to ``n3``."""
+    x0 = flat[n0]
+    y0 = flat[n0 + 1]
+    return (flat[n1] - x0, flat[n1 + 1] - y0, flat[n2] - x0, flat[n2 + 1] - y0,
+            flat[n3] - x0, flat[n3 + 1] - y0)
+
+
+@njit(cache=True)
+def _corner_sum(x1, y1, x2, y2, x3, y3, c1, d1, c2, d2, c3, d3):
+    """``sum_a (x_a c_a, x_a d_a, y_a c_a, y_a d_a)`` over corners 1-3, added in corner order:
+    with ``(c, d)`` the shape gradient it is F (or Fdot) row by row; with ``c = d`` the
+    hourglass vector, its first and third entries are the hourglass mode ``(q_x, q_y)``."""
+    return (x1 * c1 + x2 * c2 + x3 * c3, x1 * d1 + x2 * d2 + x3 * d3,
+            y1 * c1 + y2 * c2 + y3 * c3, y1 * d1 + y2 * d2 + y3 * d3)
+
+
+@njit(cache=True)
 def _quad_forces(first, last, position, velocity, element_nodes, shape_gradient, element_area,
                  hourglass_vector, lame_lambda, shear_modulus, hourglass_coefficient,
                  damping_beta, element_force, element_stress, element_strain_energy,
@@ -161,35 +180,15 @@ def _quad_forces(first, last, position, velocity, element_nodes, shape_gradient,
         # Positions and velocities relative to corner 0. Since sum_a B_a = 0 and
         # sum_a gamma_a = 0, F = sum_a x_a B_a is the sum over corners 1-3 of these, without the
         # cancellation of large absolute coordinates (corner 0 adds exactly nothing).
-        x0 = flat_position[n0]
-        y0 = flat_position[n0 + 1]
-        vx0 = flat_velocity[n0]
-        vy0 = flat_velocity[n0 + 1]
-        dx1 = flat_position[n1] - x0
-        dy1 = flat_position[n1 + 1] - y0
-        dx2 = flat_position[n2] - x0
-        dy2 = flat_position[n2 + 1] - y0
-        dx3 = flat_position[n3] - x0
-        dy3 = flat_position[n3 + 1] - y0
-        dvx1 = flat_velocity[n1] - vx0
-        dvy1 = flat_velocity[n1 + 1] - vy0
-        dvx2 = flat_velocity[n2] - vx0
-        dvy2 = flat_velocity[n2 + 1] - vy0
-        dvx3 = flat_velocity[n3] - vx0
-        dvy3 = flat_velocity[n3 + 1] - vy0
+        dx1, dy1, dx2, dy2, dx3, dy3 = _relative_to_corner_0(flat_position, n0, n1, n2, n3)
+        dvx1, dvy1, dvx2, dvy2, dvx3, dvy3 = _relative_to_corner_0(flat_velocity, n0, n1, n2, n3)
         # deformation gradient F, its rate Fdot, hourglass modes q, qdot
-        f00 = dx1 * b10 + dx2 * b20 + dx3 * b30
-        f01 = dx1 * b11 + dx2 * b21 + dx3 * b31
-        f10 = dy1 * b10 + dy2 * b20 + dy3 * b30
-        f11 = dy1 * b11 + dy2 * b21 + dy3 * b31
-        fd00 = dvx1 * b10 + dvx2 * b20 + dvx3 * b30
-        fd01 = dvx1 * b11 + dvx2 * b21 + dvx3 * b31
-        fd10 = dvy1 * b10 + dvy2 * b20 + dvy3 * b30
-        fd11 = dvy1 * b11 + dvy2 * b21 + dvy3 * b31
-        q0 = g1 * dx1 + g2 * dx2 + g3 * dx3
-        q1 = g1 * dy1 + g2 * dy2 + g3 * dy3
-        qd0 = g1 * dvx1 + g2 * dvx2 + g3 * dvx3
-        qd1 = g1 * dvy1 + g2 * dvy2 + g3 * dvy3
+        f00, f01, f10, f11 = _corner_sum(dx1, dy1, dx2, dy2, dx3, dy3,
+                                         b10, b11, b20, b21, b30, b31)
+        fd00, fd01, fd10, fd11 = _corner_sum(dvx1, dvy1, dvx2, dvy2, dvx3, dvy3,
+                                             b10, b11, b20, b21, b30, b31)
+        q0, _, q1, _ = _corner_sum(dx1, dy1, dx2, dy2, dx3, dy3, g1, g1, g2, g2, g3, g3)
+        qd0, _, qd1, _ = _corner_sum(dvx1, dvy1, dvx2, dvy2, dvx3, dvy3, g1, g1, g2, g2, g3, g3)
         # (grouped per corner, as a loop over the corners adds them)
         grad_sq = ((b00 * b00 + b01 * b01) + (b10 * b10 + b11 * b11)
                    + (b20 * b20 + b21 * b21) + (b30 * b30 + b31 * b31))
