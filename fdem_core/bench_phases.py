@@ -138,15 +138,16 @@ def _narrow_phase(repeats, dt, position, velocity, mass, contact_nodes, contact_
 
 
 @njit(parallel=True, cache=True)
-def _integration_phase(repeats, dt, position, velocity, velocity_previous, mass, force):
-    # The driver's two node loops (move, velocity update), on scratch copies.
+def _integration_phase(repeats, dt, position, velocity, mass, force):
+    # The driver's two node loops (move, velocity update), on scratch copies, as in a step that
+    # does not record (the previous velocities are then kept for the contact nodes and supports
+    # only, left out here).
     for _ in range(repeats):
         for i in prange(position.shape[0]):
             position[i, 0] += dt * velocity[i, 0]
             position[i, 1] += dt * velocity[i, 1]
         for i in prange(position.shape[0]):
             for d in range(2):
-                velocity_previous[i, d] = velocity[i, d]
                 velocity[i, d] = velocity[i, d] + dt * force[i, d] / mass[i]
 
 
@@ -270,6 +271,5 @@ def phase_times(sim, repeats: int = 20) -> dict:
     out["pairs"] = int(_build_candidates(*args))
     out["contact_broad"] = _timed(_broad_phase, repeats, *args)
     out["integration"] = _timed(_integration_phase, repeats, 0.0, sim.position.copy(),
-                                sim.velocity.copy(), np.zeros_like(sim.velocity), sim.mass,
-                                sim._internal_force)
+                                sim.velocity.copy(), sim.mass, sim._internal_force)
     return out
