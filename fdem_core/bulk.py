@@ -141,8 +141,9 @@ def _quad_forces(first, last, position, velocity, element_nodes, shape_gradient,
     # compiler knows are not negative, an address is a shift and an add (not a multiply by a
     # row length reloaded from the array, and a wraparound test). The corners are written out,
     # so each element's gradients and hourglass vector are loaded once. The same arithmetic in
-    # the same order as loops over the corners of two-dimensional arrays (the same bits), in
-    # about 0.85 of the time.
+    # the same order as loops over the corners of two-dimensional arrays (the same values; an
+    # exact zero may come out as -0.0 where the loop's 0.0 start gave +0.0), in about 0.85 of
+    # the time.
     n_block = last - first
     nodes = element_nodes[first:last].reshape(-1)
     flat_position = position.reshape(-1)

@@ -17,9 +17,10 @@ Central-difference integration with lumped masses. One step ``n`` of :func:`_adv
 After a call the arrays hold ``x_n``, ``v_{n+1/2}`` and ``v_{n-1/2}`` (``velocity_previous``), and
 every stored energy is evaluated at ``x_n``; :func:`_ledger` turns them into the energy ledger.
 The element stresses, the stored energies of the elements, the tractions and energies of
-the intact CIEs and the damping powers of elements and intact CIEs are written only in the
-last step of a call (``record`` of the kernels): the other steps do not need them (the kernels
-integrate the damping energies themselves). A call the driver returns from early (pair list
+the intact CIEs, the damping powers of elements and intact CIEs and the previous velocity of
+the nodes that are neither contact nodes nor supported are written only in the last step of a
+call (``record`` of the kernels): the other steps do not need them (the kernels integrate the
+damping energies themselves). A call the driver returns from early (pair list
 full, surfaces changed) is continued by :meth:`fdem_core.simulation.Simulation._advance`, whose
 last call records; after ``STATUS_NOT_FINITE`` they are those of an earlier step.
 """
@@ -428,7 +429,8 @@ def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild, first_is_n
                 velocity_previous[node, 1] = velocity[node, 1]
         for i in prange(n_nodes):
             for d in range(2):
-                # (the applied loads are read only if there are any: 16 bytes per node)
+                # (the applied loads are read only if there are any: 16 bytes per node; the
+                # same force, but for the sign of an exact zero)
                 if has_applied_force:
                     force = applied_force[i, d] + contact_force[i, d] - internal_force[i, d]
                 else:
