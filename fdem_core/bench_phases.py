@@ -36,7 +36,7 @@ from numba import njit, prange
 from .bulk import _quad_forces
 from .cohesive import _cie_forces
 from .contact import _build_candidates, _segment_contacts, _wall_contacts
-from .solver import BLOCK, _gathered_forces
+from .solver import BLOCK, _gathered_forces, _undamped_velocity_update
 
 __all__ = ["phase_times"]
 
@@ -96,15 +96,16 @@ def _bulk_and_cohesive_phase(repeats, step, position, velocity, element_nodes, s
 
 @njit(parallel=True, cache=True)
 def _gather_phase(repeats, node_elem_ptr, node_elem_entry, node_cie_ptr, node_cie_entry,
-                  element_force, cie_force, internal_force, own_corner):
+                  own_corner, node_cie_pair, node_cie_pair_count, element_force, cie_force,
+                  internal_force):
     for _ in range(repeats):
         n_nodes = internal_force.shape[0]
         for b in prange((n_nodes + BLOCK - 1) // BLOCK):
             first = b * BLOCK
             last = min(first + BLOCK, n_nodes)
             _gathered_forces(first, last, node_elem_ptr, node_elem_entry, node_cie_ptr,
-                             node_cie_entry, element_force, cie_force, internal_force,
-                             own_corner)
+                             node_cie_entry, own_corner, node_cie_pair, node_cie_pair_count,
+                             element_force, cie_force, internal_force)
 
 
 @njit(parallel=True, cache=True)
@@ -138,17 +139,20 @@ def _narrow_phase(repeats, dt, position, velocity, mass, contact_nodes, contact_
 
 
 @njit(parallel=True, cache=True)
-def _integration_phase(repeats, dt, position, velocity, mass, force):
-    # The driver's two node loops (move, velocity update), on scratch copies, as in a step that
-    # does not record (the previous velocities are then kept for the contact nodes and supports
-    # only, left out here).
+def _integration_phase(repeats, dt, position, velocity, mass, contact_force, internal_force):
+    # The driver's two node loops (move, velocity update without local damping), on scratch
+    # copies, as in a step that does not record (the previous velocities are then kept for the
+    # contact nodes and supports only, left out here).
+    n_nodes = position.shape[0]
     for _ in range(repeats):
-        for i in prange(position.shape[0]):
+        for i in prange(n_nodes):
             position[i, 0] += dt * velocity[i, 0]
             position[i, 1] += dt * velocity[i, 1]
-        for i in prange(position.shape[0]):
-            for d in range(2):
-                velocity[i, d] = velocity[i, d] + dt * force[i, d] / mass[i]
+        for b in prange((n_nodes + BLOCK - 1) // BLOCK):
+            first = b * BLOCK
+            last = min(first + BLOCK, n_nodes)
+            _undamped_velocity_update(first, last, dt, velocity, velocity, mass, contact_force,
+                                      False, contact_force, internal_force, False)
 
 
 #: Shortest timed interval (s). The CPU time of a thread other than the caller is brought up
@@ -241,9 +245,9 @@ def phase_times(sim, repeats: int = 20) -> dict:
     # what the CIEs add to the driver's element loop
     out["cohesive"] = (both[0] - out["bulk"][0], both[1] - out["bulk"][1])
     out["gather"] = _timed(_gather_phase, repeats, sim._node_elem_ptr, sim._node_elem_entry,
-                           sim._node_cie_ptr, sim._node_cie_entry, sim.element_force,
-                           sim.cie_state.cie_force, np.zeros_like(sim._internal_force),
-                           sim._own_corner)
+                           sim._node_cie_ptr, sim._node_cie_entry, sim._own_corner,
+                           sim._node_cie_pair, sim._node_cie_pair_count, sim.element_force,
+                           sim.cie_state.cie_force, np.zeros_like(sim._internal_force))
     capacity = sim._pair_node.shape[0]
     out["contact_narrow"] = _timed(
         _narrow_phase, repeats, sim.dt, sim.position, sim.velocity, sim.mass,
@@ -271,5 +275,6 @@ def phase_times(sim, repeats: int = 20) -> dict:
     out["pairs"] = int(_build_candidates(*args))
     out["contact_broad"] = _timed(_broad_phase, repeats, *args)
     out["integration"] = _timed(_integration_phase, repeats, 0.0, sim.position.copy(),
-                                sim.velocity.copy(), sim.mass, sim._internal_force)
+                                sim.velocity.copy(), sim.mass, sim._contact_force,
+                                sim._internal_force)
     return out

@@ -113,6 +113,22 @@ def _incidence(items_nodes: np.ndarray, n_nodes: int):
     return ptr, order.astype(np.int64)
 
 
+def _two_slot_incidence(ptr: np.ndarray, entry: np.ndarray):
+    """The CSR map of :func:`_incidence` as two slots per node, where no node has more entries.
+
+    Returns ``(pair, count)``: ``pair`` (n_nodes, 2) int64 holds each node's entries in their
+    CSR order, 0 in an unused slot; ``count`` (n_nodes,) int8 how many are used. Both are
+    empty, with ``n_nodes = 0``, if a node has more than two entries.
+    """
+    count = np.diff(ptr)
+    if len(count) and count.max() > 2:
+        return np.zeros((0, 2), dtype=np.int64), np.zeros(0, dtype=np.int8)
+    pair = np.zeros((len(count), 2), dtype=np.int64)
+    slot = np.arange(len(entry)) - np.repeat(ptr[:-1], count)
+    pair[np.repeat(np.arange(len(count)), count), slot] = entry
+    return pair, count.astype(np.int8)
+
+
 def _segment_fans(mesh: Mesh, seg_nodes: np.ndarray, seg_element: np.ndarray):
     """CSR map segment -> the elements of its body that touch the surface only at its end nodes.
 
@@ -226,9 +242,6 @@ class Simulation:
         self._element_damping_power = np.zeros(m)
         self._element_damping_energy = np.zeros(m)
         self._node_elem_ptr, self._node_elem_entry = _incidence(mesh.element_nodes, n)
-        # every node its own element's corner (breakable meshes): the gather needs no index
-        self._own_corner = bool(n == 4 * m and np.array_equal(mesh.element_nodes.ravel(),
-                                                              np.arange(n)))
         element_size = np.sqrt(self.element_area)
         incident_size = np.bincount(mesh.element_nodes.ravel(), np.repeat(element_size, 4), n)
         self.node_size = incident_size / np.bincount(mesh.element_nodes.ravel(), minlength=n)
@@ -253,6 +266,13 @@ class Simulation:
         self.cie_state = CohesiveState.empty(c)
         self._cie_damping_energy = np.zeros(c)
         self._node_cie_ptr, self._node_cie_entry = _incidence(cn, n)
+        # Every node its own element's corner and the corner of at most two CIEs (breakable
+        # meshes): the gather reads no element incidence, and the CIE entries from two slots.
+        self._node_cie_pair, self._node_cie_pair_count = _two_slot_incidence(
+            self._node_cie_ptr, self._node_cie_entry)
+        self._own_corner = bool(n == 4 * m
+                                and np.array_equal(mesh.element_nodes.ravel(), np.arange(n))
+                                and len(self._node_cie_pair) == n)
         self._cie_block_start = _solver.cie_block_ranges(mesh.cie_elements[:, 0], m)
 
         # Contact surfaces: every element edge is a potential segment.
@@ -759,8 +779,8 @@ class Simulation:
                 self.position, self.velocity, self.velocity_previous, self.mass, self.fixed,
                 self.prescribed_velocity, fixed_nodes, self.applied_force, has_applied,
                 self._reaction_previous, self._node_elem_ptr, self._node_elem_entry,
-                self._own_corner,
-                self._node_cie_ptr, self._node_cie_entry, self._internal_force,
+                self._node_cie_ptr, self._node_cie_entry, self._own_corner,
+                self._node_cie_pair, self._node_cie_pair_count, self._internal_force,
                 self._contact_force,
                 self.mesh.element_nodes, self.shape_gradient, self.element_area,
                 self.hourglass_vector, self.element_lame_lambda, self.element_shear_modulus,

@@ -142,32 +142,58 @@ def cie_block_ranges(cie_face_a_element, n_elements, block=BLOCK):
 
 @njit(cache=True)
 def _gathered_forces(first, last, node_elem_ptr, node_elem_entry, node_cie_ptr, node_cie_entry,
-                     element_force, cie_force, internal_force, own_corner):
+                     own_corner, node_cie_pair, node_cie_pair_count, element_force, cie_force,
+                     internal_force):
     """Internal force (N/m) on nodes ``first <= i < last``: their elements' and CIEs' corner
     forces, gathered in a fixed order (no scatter-add, so the sum is the same whatever the
-    thread count). An entry is ``4 * item + corner``. ``own_corner``: node ``i`` is corner
-    ``i % 4`` of element ``i // 4`` and of no other (a breakable mesh from
-    :func:`fdem_core.mesh.insert_cohesive_elements`), so its element entry is ``i`` and the
-    element incidence is not read (the same sum)."""
+    thread count). An entry is ``4 * item + corner``.
+
+    ``own_corner``: node ``i`` is corner ``i % 4`` of element ``i // 4`` and of no other, and
+    the corner of at most two CIEs (a breakable mesh from
+    :func:`fdem_core.mesh.insert_cohesive_elements`). Its element entry is then ``i``, and its
+    CIE entries are the first ``node_cie_pair_count[i]`` of ``node_cie_pair[i]`` (the entries
+    of the incidence, in its order; the others are 0): both slots are read and the missing
+    ones left out by a select, not a branch. The same sum as the general gather, bit for bit;
+    it does not stall on a count that changes from node to node (a quarter of the nodes of a
+    disc mesh have one CIE, the others two), and costs half as much.
+    """
     # Flat views, with the block's nodes indexed from 0: with literal row lengths and indices
     # the compiler knows are not negative, an address is a shift and an add (1.3x as fast as
     # two-dimensional indexing of these arrays).
     element_corners = element_force.reshape(-1)
     cie_corners = cie_force.reshape(-1)
     block_force = internal_force[first:last].reshape(-1)
+    if own_corner:
+        own = element_corners[2 * first:2 * last]
+        pair = node_cie_pair[first:last].reshape(-1)
+        count = node_cie_pair_count[first:last]
+        for j in range(last - first):
+            entry_0 = 2 * pair[2 * j]
+            entry_1 = 2 * pair[2 * j + 1]
+            x0 = cie_corners[entry_0]
+            y0 = cie_corners[entry_0 + 1]
+            x1 = cie_corners[entry_1]
+            y1 = cie_corners[entry_1 + 1]
+            # (0.0 + f, as the general gather starts: the same sign of a zero)
+            fx = 0.0 + own[2 * j]
+            fy = 0.0 + own[2 * j + 1]
+            n = count[j]
+            fx = fx + x0 if n >= 1 else fx
+            fy = fy + y0 if n >= 1 else fy
+            fx = fx + x1 if n >= 2 else fx
+            fy = fy + y1 if n >= 2 else fy
+            block_force[2 * j] = fx
+            block_force[2 * j + 1] = fy
+        return
     block_cie_ptr = node_cie_ptr[first:last + 1]
     for j in range(last - first):
         i = first + j
         fx = 0.0
         fy = 0.0
-        if own_corner:
-            fx += element_corners[2 * i]
-            fy += element_corners[2 * i + 1]
-        else:
-            for q in range(node_elem_ptr[i], node_elem_ptr[i + 1]):
-                entry = 2 * node_elem_entry[q]
-                fx += element_corners[entry]
-                fy += element_corners[entry + 1]
+        for q in range(node_elem_ptr[i], node_elem_ptr[i + 1]):
+            entry = 2 * node_elem_entry[q]
+            fx += element_corners[entry]
+            fy += element_corners[entry + 1]
         for q in range(block_cie_ptr[j], block_cie_ptr[j + 1]):
             entry = 2 * node_cie_entry[q]
             fx += cie_corners[entry]
@@ -176,12 +202,46 @@ def _gathered_forces(first, last, node_elem_ptr, node_elem_entry, node_cie_ptr, 
         block_force[2 * j + 1] = fy
 
 
+@njit(cache=True)
+def _undamped_velocity_update(first, last, dt, velocity, velocity_previous, mass, applied_force,
+                              has_applied_force, contact_force, internal_force, record):
+    """``v += dt (f_ext + f_contact - f_int) / m`` for nodes ``first <= i < last``, without
+    local damping, every dof as if free (the driver then sets the supported ones); with
+    ``record``, ``v_{n-1/2}`` is kept first.
+
+    On flat views of the block, indexed from 0 and without a branch per dof, the compiler
+    turns the loop into vector code, divisions included (each lane is an IEEE division: the
+    same bits as one at a time), 4x as fast as the loop with the supports' and the damping's
+    tests in it.
+    """
+    v = velocity[first:last].reshape(-1)
+    m = mass[first:last]
+    contact = contact_force[first:last].reshape(-1)
+    internal = internal_force[first:last].reshape(-1)
+    if record:
+        previous = velocity_previous[first:last].reshape(-1)
+        for j in range(2 * (last - first)):
+            previous[j] = v[j]
+    if has_applied_force:
+        applied = applied_force[first:last].reshape(-1)
+        for j in range(last - first):
+            m_j = m[j]
+            v[2 * j] = v[2 * j] + dt * (applied[2 * j] + contact[2 * j] - internal[2 * j]) / m_j
+            v[2 * j + 1] = v[2 * j + 1] + dt * (applied[2 * j + 1] + contact[2 * j + 1]
+                                                - internal[2 * j + 1]) / m_j
+    else:
+        for j in range(last - first):
+            m_j = m[j]
+            v[2 * j] = v[2 * j] + dt * (contact[2 * j] - internal[2 * j]) / m_j
+            v[2 * j + 1] = v[2 * j + 1] + dt * (contact[2 * j + 1] - internal[2 * j + 1]) / m_j
+
+
 @njit(parallel=True, cache=True)
 def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild, first_is_new,
              position, velocity, velocity_previous, mass, fixed, prescribed_velocity,
              fixed_nodes, applied_force, has_applied_force, reaction_previous,
-             node_elem_ptr, node_elem_entry, own_corner, node_cie_ptr, node_cie_entry,
-             internal_force, contact_force,
+             node_elem_ptr, node_elem_entry, node_cie_ptr, node_cie_entry, own_corner,
+             node_cie_pair, node_cie_pair_count, internal_force, contact_force,
              element_nodes, shape_gradient, element_area, hourglass_vector,
              element_lame_lambda, element_shear_modulus, hourglass_coefficient,
              bulk_damping_beta,
@@ -320,8 +380,8 @@ def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild, first_is_n
             first = b * BLOCK
             last = min(first + BLOCK, n_nodes)
             _gathered_forces(first, last, node_elem_ptr, node_elem_entry, node_cie_ptr,
-                             node_cie_entry, element_force, cie_force, internal_force,
-                             own_corner)
+                             node_cie_entry, own_corner, node_cie_pair, node_cie_pair_count,
+                             element_force, cie_force, internal_force)
         # 4. Contact forces. Every contact force acts on a contact node (slaves, the ends of
         # active segments, wall contacts), so only those entries are cleared; the others stay
         # zero (Simulation._refresh_contact_surfaces zeroes the nodes it takes off the list).
@@ -427,36 +487,48 @@ def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild, first_is_n
                 node = fixed_nodes[j]
                 velocity_previous[node, 0] = velocity[node, 0]
                 velocity_previous[node, 1] = velocity[node, 1]
-        for i in prange(n_nodes):
-            for d in range(2):
-                # (the applied loads are read only if there are any: 16 bytes per node; the
-                # same force, but for the sign of an exact zero)
-                if has_applied_force:
-                    force = applied_force[i, d] + contact_force[i, d] - internal_force[i, d]
-                else:
-                    force = contact_force[i, d] - internal_force[i, d]
-                v_old = velocity[i, d]
-                if record:
-                    velocity_previous[i, d] = v_old
-                if fixed[i, d]:
-                    velocity[i, d] = prescribed_velocity[i, d]
-                    continue
-                damp = 0.0
-                if local_damping > 0.0 and v_old != 0.0:
-                    damp = local_damping * abs(force)
-                    if v_old > 0.0:
-                        damp = -damp
-                    force += damp
-                velocity[i, d] = v_old + dt * force / mass[i]
-                if damp != 0.0:
-                    # Its work at the mean of the velocities before and after the step, as
-                    # for every force of the scheme (see contact._dashpot_mid_step_works);
-                    # with v_old alone, a spinning damped disc booked 6-20 % too much.
-                    node_local_damping_energy[i] += -damp * dt * 0.5 * (v_old + velocity[i, d])
+        if local_damping > 0.0:
+            for i in prange(n_nodes):
+                for d in range(2):
+                    # (the applied loads are read only if there are any: 16 bytes per node;
+                    # the same force, but for the sign of an exact zero)
+                    if has_applied_force:
+                        force = applied_force[i, d] + contact_force[i, d] - internal_force[i, d]
+                    else:
+                        force = contact_force[i, d] - internal_force[i, d]
+                    v_old = velocity[i, d]
+                    if record:
+                        velocity_previous[i, d] = v_old
+                    if fixed[i, d]:
+                        velocity[i, d] = prescribed_velocity[i, d]
+                        continue
+                    damp = 0.0
+                    if v_old != 0.0:
+                        damp = local_damping * abs(force)
+                        if v_old > 0.0:
+                            damp = -damp
+                        force += damp
+                    velocity[i, d] = v_old + dt * force / mass[i]
+                    if damp != 0.0:
+                        # Its work at the mean of the velocities before and after the step, as
+                        # for every force of the scheme (see contact._dashpot_mid_step_works);
+                        # with v_old alone, a spinning damped disc booked 6-20 % too much.
+                        node_local_damping_energy[i] += -damp * dt * 0.5 * (v_old
+                                                                           + velocity[i, d])
+        else:
+            # Without local damping every free dof gets the same update, and the supported
+            # ones are set to their prescribed speed below.
+            for b in prange((n_nodes + BLOCK - 1) // BLOCK):
+                first = b * BLOCK
+                last = min(first + BLOCK, n_nodes)
+                _undamped_velocity_update(first, last, dt, velocity, velocity_previous, mass,
+                                          applied_force, has_applied_force, contact_force,
+                                          internal_force, record)
         for j in range(fixed_nodes.shape[0]):
             i = fixed_nodes[j]
             for d in range(2):
                 if fixed[i, d]:
+                    velocity[i, d] = prescribed_velocity[i, d]
                     force = applied_force[i, d] + contact_force[i, d] - internal_force[i, d]
                     reaction = mass[i] * (velocity[i, d] - velocity_previous[i, d]) / dt - force
                     if k > 0 or first_is_new:

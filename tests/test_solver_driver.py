@@ -237,9 +237,10 @@ def test_supports_react_the_same_to_a_change_of_speed_in_one_call_or_many():
 
 
 def test_the_gather_of_a_breakable_mesh_reads_no_element_incidence_and_sums_the_same():
-    """In a breakable mesh every node is the corner of one element only (node 4 e + k), and the
-    driver gathers the element forces without reading the incidence; the run must be the one
-    of the general gather, bit for bit."""
+    """In a breakable mesh every node is the corner of one element only (node 4 e + k) and of
+    one or two CIEs, and the driver gathers the element forces without reading the incidence,
+    and the CIE forces from two slots per node; the run must be the one of the general gather,
+    bit for bit."""
     mesh = _breakable_discs(2)
     runs = []
     for own_corner in (True, False):
@@ -256,6 +257,25 @@ def test_the_gather_of_a_breakable_mesh_reads_no_element_incidence_and_sums_the_
     np.testing.assert_array_equal(runs[0]._internal_force, runs[1]._internal_force)
     nodes, quads = fc.mesh_disc(0.02, 0.02 / 16)
     assert not fc.Simulation(fc.make_mesh(nodes, quads))._own_corner  # shared nodes
+
+
+def test_the_two_slot_incidence_keeps_each_nodes_entries_in_order_or_is_empty():
+    """The breakable gather reads a node's CIE entries from two slots: the CSR entries in their
+    order, 0 in an unused slot; a node with three entries leaves the general gather in charge."""
+    from fdem_core.simulation import _two_slot_incidence
+
+    ptr = np.array([0, 0, 1, 3, 5])
+    entry = np.array([7, 9, 4, 12, 2])
+    pair, count = _two_slot_incidence(ptr, entry)
+    np.testing.assert_array_equal(pair, [[0, 0], [7, 0], [9, 4], [12, 2]])
+    np.testing.assert_array_equal(count, [0, 1, 2, 2])
+    pair, count = _two_slot_incidence(np.array([0, 1, 4]), np.array([3, 5, 6, 8]))
+    assert pair.shape == (0, 2) and count.shape == (0,)
+    mesh = _breakable_discs(1)
+    sim = fc.Simulation(mesh)
+    counts = np.diff(sim._node_cie_ptr)
+    assert sim._own_corner and set(counts) == {1, 2}  # both kinds of node, as in a disc
+    np.testing.assert_array_equal(sim._node_cie_pair_count, counts)
 
 
 def test_the_call_inputs_are_the_supported_nodes_and_whether_a_load_is_applied():
