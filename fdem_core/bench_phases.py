@@ -98,14 +98,19 @@ def _bulk_and_cohesive_phase(repeats, step, position, velocity, element_nodes, s
 def _gather_phase(repeats, node_elem_ptr, node_elem_entry, node_cie_ptr, node_cie_entry,
                   own_corner, node_cie_pair, node_cie_pair_count, element_force, cie_force,
                   internal_force):
+    n_nodes = internal_force.shape[0]
+    element_corners = element_force.reshape(-1)
+    cie_corners = cie_force.reshape(-1)
+    flat_internal_force = internal_force.reshape(-1)
+    flat_node_cie_pair = node_cie_pair.reshape(-1)
     for _ in range(repeats):
-        n_nodes = internal_force.shape[0]
         for b in prange((n_nodes + BLOCK - 1) // BLOCK):
             first = b * BLOCK
             last = min(first + BLOCK, n_nodes)
             _gathered_forces(first, last, node_elem_ptr, node_elem_entry, node_cie_ptr,
-                             node_cie_entry, own_corner, node_cie_pair, node_cie_pair_count,
-                             element_force, cie_force, internal_force)
+                             node_cie_entry, own_corner, flat_node_cie_pair,
+                             node_cie_pair_count, element_corners, cie_corners,
+                             flat_internal_force)
 
 
 @njit(parallel=True, cache=True)
@@ -144,6 +149,9 @@ def _integration_phase(repeats, dt, position, velocity, mass, contact_force, int
     # copies, as in a step that does not record (the previous velocities are then kept for the
     # contact nodes and supports only, left out here).
     n_nodes = position.shape[0]
+    flat_velocity = velocity.reshape(-1)
+    flat_contact_force = contact_force.reshape(-1)
+    flat_internal_force = internal_force.reshape(-1)
     for _ in range(repeats):
         for i in prange(n_nodes):
             position[i, 0] += dt * velocity[i, 0]
@@ -151,8 +159,9 @@ def _integration_phase(repeats, dt, position, velocity, mass, contact_force, int
         for b in prange((n_nodes + BLOCK - 1) // BLOCK):
             first = b * BLOCK
             last = min(first + BLOCK, n_nodes)
-            _undamped_velocity_update(first, last, dt, velocity, velocity, mass, contact_force,
-                                      False, contact_force, internal_force, False)
+            _undamped_velocity_update(first, last, dt, flat_velocity, flat_velocity, mass,
+                                      flat_contact_force, False, flat_contact_force,
+                                      flat_internal_force, False)
 
 
 #: Shortest timed interval (s). The CPU time of a thread other than the caller is brought up

@@ -761,12 +761,26 @@ class Simulation:
         finally:
             numba.set_num_threads(threads)
 
+    def _check_node_arrays(self):
+        """The node arrays a user may replace must stay what the driver reads them as: C-order
+        float64 (n_node, 2) (its kernels read them through flat views, which do not copy)."""
+        n = len(self.mass)
+        for name in ("position", "velocity", "velocity_previous", "applied_force",
+                     "prescribed_velocity"):
+            value = getattr(self, name)
+            if not (isinstance(value, np.ndarray) and value.dtype == np.float64
+                    and value.shape == (n, 2) and value.flags.c_contiguous):
+                raise ValueError(f"Simulation.{name} must be a C-contiguous float64 array of "
+                                 f"shape ({n}, 2); assign into it (sim.{name}[:] = ...) "
+                                 "rather than replacing it")
+
     def _advance_threads(self, n_steps, skip_first_move):
         start = time.perf_counter()
         st = self.cie_state
         law = self.cohesive
         tan_phi = float(np.tan(np.radians(law.friction_angle)))
         E = self.material.youngs_modulus
+        self._check_node_arrays()
         fixed_nodes, has_applied = _solver._supports_and_loads(self.fixed, self.applied_force)
         # The first iteration is a new step, unless it is the evaluation of the current
         # configuration (the start of a run, or :meth:`evaluate`).

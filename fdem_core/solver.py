@@ -18,11 +18,12 @@ After a call the arrays hold ``x_n``, ``v_{n+1/2}`` and ``v_{n-1/2}`` (``velocit
 every stored energy is evaluated at ``x_n``; :func:`_ledger` turns them into the energy ledger.
 The element stresses, the stored energies of the elements, the tractions and energies of
 the intact CIEs, the damping powers of elements and intact CIEs and the previous velocity of
-the nodes that are neither contact nodes nor supported are written only in the last step of a
-call (``record`` of the kernels): the other steps do not need them (the kernels integrate the
-damping energies themselves). A call the driver returns from early (pair list
-full, surfaces changed) is continued by :meth:`fdem_core.simulation.Simulation._advance`, whose
-last call records; after ``STATUS_NOT_FINITE`` they are those of an earlier step.
+the nodes (but the supported ones, and the contact nodes in a step with a contact) are written
+only in the last step of a call (``record`` of the kernels): the other steps do not need them
+(the kernels integrate the damping energies themselves). A call the driver returns from early
+(pair list full, surfaces changed) is continued by
+:meth:`fdem_core.simulation.Simulation._advance`, whose last call records; after
+``STATUS_NOT_FINITE`` they are those of an earlier step.
 """
 
 from __future__ import annotations
@@ -142,11 +143,16 @@ def cie_block_ranges(cie_face_a_element, n_elements, block=BLOCK):
 
 @njit(cache=True)
 def _gathered_forces(first, last, node_elem_ptr, node_elem_entry, node_cie_ptr, node_cie_entry,
-                     own_corner, node_cie_pair, node_cie_pair_count, element_force, cie_force,
-                     internal_force):
+                     own_corner, node_cie_pair, node_cie_pair_count, element_corners,
+                     cie_corners, internal_force):
     """Internal force (N/m) on nodes ``first <= i < last``: their elements' and CIEs' corner
     forces, gathered in a fixed order (no scatter-add, so the sum is the same whatever the
     thread count). An entry is ``4 * item + corner``.
+
+    ``element_corners``, ``cie_corners``, ``internal_force`` and ``node_cie_pair`` are the flat
+    (C-order) views of ``element_force`` (n_element, 4, 2), ``cie_force`` (n_cie, 4, 2), the
+    internal force (n_node, 2) and the (n_node, 2) table below, made once by the caller (a
+    reshape is a call into Numba's runtime: made per block, the views cost 1.5 % of a step).
 
     ``own_corner``: node ``i`` is corner ``i % 4`` of element ``i // 4`` and of no other, and
     the corner of at most two CIEs (a breakable mesh from
@@ -160,12 +166,10 @@ def _gathered_forces(first, last, node_elem_ptr, node_elem_entry, node_cie_ptr, 
     # Flat views, with the block's nodes indexed from 0: with literal row lengths and indices
     # the compiler knows are not negative, an address is a shift and an add (1.3x as fast as
     # two-dimensional indexing of these arrays).
-    element_corners = element_force.reshape(-1)
-    cie_corners = cie_force.reshape(-1)
-    block_force = internal_force[first:last].reshape(-1)
+    block_force = internal_force[2 * first:2 * last]
     if own_corner:
         own = element_corners[2 * first:2 * last]
-        pair = node_cie_pair[first:last].reshape(-1)
+        pair = node_cie_pair[2 * first:2 * last]
         count = node_cie_pair_count[first:last]
         for j in range(last - first):
             entry_0 = 2 * pair[2 * j]
@@ -209,21 +213,23 @@ def _undamped_velocity_update(first, last, dt, velocity, velocity_previous, mass
     local damping, every dof as if free (the driver then sets the supported ones); with
     ``record``, ``v_{n-1/2}`` is kept first.
 
-    On flat views of the block, indexed from 0 and without a branch per dof, the compiler
-    turns the loop into vector code, divisions included (each lane is an IEEE division: the
-    same bits as one at a time), 4x as fast as the loop with the supports' and the damping's
-    tests in it.
+    ``velocity``, ``velocity_previous``, ``applied_force``, ``contact_force`` and
+    ``internal_force`` are flat (C-order) views of the (n_node, 2) arrays, made once by the
+    caller (see :func:`_gathered_forces`); ``mass`` is (n_node,). On the block's views, indexed
+    from 0 and without a branch per dof, the compiler turns the loop into vector code,
+    divisions included (each lane is an IEEE division: the same bits as one at a time), 4x as
+    fast as the loop with the supports' and the damping's tests in it.
     """
-    v = velocity[first:last].reshape(-1)
+    v = velocity[2 * first:2 * last]
     m = mass[first:last]
-    contact = contact_force[first:last].reshape(-1)
-    internal = internal_force[first:last].reshape(-1)
+    contact = contact_force[2 * first:2 * last]
+    internal = internal_force[2 * first:2 * last]
     if record:
-        previous = velocity_previous[first:last].reshape(-1)
+        previous = velocity_previous[2 * first:2 * last]
         for j in range(2 * (last - first)):
             previous[j] = v[j]
     if has_applied_force:
-        applied = applied_force[first:last].reshape(-1)
+        applied = applied_force[2 * first:2 * last]
         for j in range(last - first):
             m_j = m[j]
             v[2 * j] = v[2 * j] + dt * (applied[2 * j] + contact[2 * j] - internal[2 * j]) / m_j
@@ -293,6 +299,15 @@ def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild, first_is_n
     n_elements = element_nodes.shape[0]
     n_contact = contact_nodes.shape[0]
     n_walls = wall_point.shape[0]
+    # The node-block kernels' flat views, made once per call (see _gathered_forces).
+    flat_velocity = velocity.reshape(-1)
+    flat_velocity_previous = velocity_previous.reshape(-1)
+    flat_applied_force = applied_force.reshape(-1)
+    flat_contact_force = contact_force.reshape(-1)
+    flat_internal_force = internal_force.reshape(-1)
+    element_corners = element_force.reshape(-1)
+    cie_corners = cie_force.reshape(-1)
+    flat_node_cie_pair = node_cie_pair.reshape(-1)
     for k in range(n_steps):
         step = step_start + k
         # 1. Move walls and nodes.
@@ -380,8 +395,9 @@ def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild, first_is_n
             first = b * BLOCK
             last = min(first + BLOCK, n_nodes)
             _gathered_forces(first, last, node_elem_ptr, node_elem_entry, node_cie_ptr,
-                             node_cie_entry, own_corner, node_cie_pair, node_cie_pair_count,
-                             element_force, cie_force, internal_force)
+                             node_cie_entry, own_corner, flat_node_cie_pair,
+                             node_cie_pair_count, element_corners, cie_corners,
+                             flat_internal_force)
         # 4. Contact forces. Every contact force acts on a contact node (slaves, the ends of
         # active segments, wall contacts), so only those entries are cleared; the others stay
         # zero (Simulation._refresh_contact_surfaces zeroes the nodes it takes off the list).
@@ -476,13 +492,14 @@ def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild, first_is_n
         # 6. Velocity update, supports, local damping. v_{n-1/2} is kept for every node only
         # in the last step of a call, where all of it is read (the kinetic energy at x_n, the
         # unbalanced force of the biaxial protocol; a run's last driver call records). In the
-        # other steps only the contact nodes (dashpot works) and the supports (reactions) read
-        # it, and the other nodes' 16 bytes per step are not written.
+        # other steps only the contact nodes (dashpot works, if there is a contact) and the
+        # supports (reactions) read it, and the other nodes' 16 bytes per step are not written.
         if not record:
-            for j in prange(n_contact):
-                node = contact_nodes[j]
-                velocity_previous[node, 0] = velocity[node, 0]
-                velocity_previous[node, 1] = velocity[node, 1]
+            if any_contact:
+                for j in prange(n_contact):
+                    node = contact_nodes[j]
+                    velocity_previous[node, 0] = velocity[node, 0]
+                    velocity_previous[node, 1] = velocity[node, 1]
             for j in range(fixed_nodes.shape[0]):
                 node = fixed_nodes[j]
                 velocity_previous[node, 0] = velocity[node, 0]
@@ -521,9 +538,10 @@ def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild, first_is_n
             for b in prange((n_nodes + BLOCK - 1) // BLOCK):
                 first = b * BLOCK
                 last = min(first + BLOCK, n_nodes)
-                _undamped_velocity_update(first, last, dt, velocity, velocity_previous, mass,
-                                          applied_force, has_applied_force, contact_force,
-                                          internal_force, record)
+                _undamped_velocity_update(first, last, dt, flat_velocity,
+                                          flat_velocity_previous, mass, flat_applied_force,
+                                          has_applied_force, flat_contact_force,
+                                          flat_internal_force, record)
         for j in range(fixed_nodes.shape[0]):
             i = fixed_nodes[j]
             for d in range(2):

@@ -278,6 +278,27 @@ def test_the_two_slot_incidence_keeps_each_nodes_entries_in_order_or_is_empty():
     np.testing.assert_array_equal(sim._node_cie_pair_count, counts)
 
 
+def test_a_replaced_node_array_the_driver_cannot_read_in_place_is_refused():
+    """The driver reads the node arrays through flat views, which do not copy: an array put in
+    place of one that is not C-ordered float64 (n_node, 2) is refused with a message, before
+    any step, instead of failing inside the compiled loop or being read wrong."""
+    sim = fc.Simulation(_breakable_discs(1))
+    n = len(sim.mass)
+    for name, value in (("applied_force", np.asfortranarray(np.zeros((n, 2)))),
+                        ("velocity", np.zeros((n, 2), dtype=np.float32)),
+                        ("position", np.zeros((n, 3))[:, :2])):
+        sim = fc.Simulation(_breakable_discs(1))
+        setattr(sim, name, value)
+        with pytest.raises(ValueError, match=f"Simulation.{name} must be a C-contiguous"):
+            sim.run(1)
+        assert sim.step == 0
+    sim = fc.Simulation(_breakable_discs(1))
+    sim.applied_force = np.zeros((n, 2))  # a fresh C-ordered array is fine
+    sim.applied_force[0, 0] = 1e-3
+    sim.run(2)
+    assert sim.step == 2 and sim.velocity[0, 0] > 0.0
+
+
 def test_the_call_inputs_are_the_supported_nodes_and_whether_a_load_is_applied():
     from fdem_core.solver import _supports_and_loads
 
