@@ -43,7 +43,7 @@ __all__ = ["phase_times"]
 
 @njit(parallel=True, cache=True)
 def _bulk_phase(repeats, position, velocity, element_nodes, shape_gradient, element_area,
-                hourglass_vector, lame_lambda, shear_modulus, hourglass_coefficient, beta,
+                hourglass_vector, lame_lambda, shear_modulus, hourglass_stiffness, beta,
                 element_force, element_stress, element_strain_energy, element_damping_power,
                 element_damping_energy, dt):
     for _ in range(repeats):
@@ -53,7 +53,7 @@ def _bulk_phase(repeats, position, velocity, element_nodes, shape_gradient, elem
             last = min(first + BLOCK, n_elements)
             _quad_forces(first, last, position, velocity, element_nodes, shape_gradient,
                          element_area, hourglass_vector, lame_lambda, shear_modulus,
-                         hourglass_coefficient, beta, element_force, element_stress,
+                         hourglass_stiffness, beta, element_force, element_stress,
                          element_strain_energy, element_damping_power, element_damping_energy,
                          dt, False)
 
@@ -61,7 +61,7 @@ def _bulk_phase(repeats, position, velocity, element_nodes, shape_gradient, elem
 @njit(parallel=True, cache=True)
 def _bulk_and_cohesive_phase(repeats, step, position, velocity, element_nodes, shape_gradient,
                              element_area, hourglass_vector, lame_lambda, shear_modulus,
-                             hourglass_coefficient, element_force, element_stress,
+                             hourglass_stiffness, element_force, element_stress,
                              element_strain_energy, element_damping_power,
                              element_damping_energy, dt, cie_block_start,
                              cie_nodes, cie_weight, kn0, ks0,
@@ -79,7 +79,7 @@ def _bulk_and_cohesive_phase(repeats, step, position, velocity, element_nodes, s
             last = min(first + BLOCK, n_elements)
             _quad_forces(first, last, position, velocity, element_nodes, shape_gradient,
                          element_area, hourglass_vector, lame_lambda, shear_modulus,
-                         hourglass_coefficient, beta, element_force, element_stress,
+                         hourglass_stiffness, beta, element_force, element_stress,
                          element_strain_energy, element_damping_power, element_damping_energy,
                          dt, False)
             first = cie_block_start[b]
@@ -221,14 +221,14 @@ def phase_times(sim, repeats: int = 20) -> dict:
     scratch_force = np.zeros_like(sim.element_force)
     bulk_args = (sim.position, sim.velocity, sim.mesh.element_nodes, sim.shape_gradient,
                  sim.element_area, sim.hourglass_vector, sim.element_lame_lambda,
-                 sim.element_shear_modulus, sim.solver.hourglass_coefficient, sim.damping_beta,
+                 sim.element_shear_modulus, sim._element_hourglass_stiffness(), sim.damping_beta,
                  scratch_force, sim.element_stress.copy(), sim.element_strain_energy.copy(),
                  sim._element_damping_power.copy(), sim._element_damping_energy.copy(), sim.dt)
     st = copy.deepcopy(sim.cie_state)
     both_args = (
         sim.step, sim.position, sim.velocity,
         sim.mesh.element_nodes, sim.shape_gradient, sim.element_area, sim.hourglass_vector,
-        sim.element_lame_lambda, sim.element_shear_modulus, sim.solver.hourglass_coefficient,
+        sim.element_lame_lambda, sim.element_shear_modulus, sim._element_hourglass_stiffness(),
         scratch_force, sim.element_stress.copy(), sim.element_strain_energy.copy(),
         sim._element_damping_power.copy(), sim._element_damping_energy.copy(), sim.dt,
         sim._cie_block_start, sim.mesh.cie_nodes,

@@ -22,7 +22,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
 from . import solver as _solver
-from .bulk import bulk_geometry, lumped_mass
+from .bulk import _hourglass_stiffness, bulk_geometry, lumped_mass
 from .cohesive import CohesiveState, penalty_stiffness
 from .contact import (PAIR_HISTORY_COLUMNS, PAIR_SEGMENT_COLUMNS, _fill_pair_segments,
                       build_candidate_pairs, segment_tributary_lengths)
@@ -242,6 +242,8 @@ class Simulation:
         self._element_damping_power = np.zeros(m)
         self._element_damping_energy = np.zeros(m)
         self._node_elem_ptr, self._node_elem_entry = _incidence(mesh.element_nodes, n)
+        self._hourglass_stiffness = np.zeros(m)
+        self._hourglass_stiffness_for = None  # made at the first driver call
         element_size = np.sqrt(self.element_area)
         incident_size = np.bincount(mesh.element_nodes.ravel(), np.repeat(element_size, 4), n)
         self.node_size = incident_size / np.bincount(mesh.element_nodes.ravel(), minlength=n)
@@ -761,6 +763,18 @@ class Simulation:
         finally:
             numba.set_num_threads(threads)
 
+    def _element_hourglass_stiffness(self):
+        """Per-element hourglass stiffness (Pa) for the element kernel, made again only
+        when the solver's hourglass coefficient is not the one it was made for."""
+        coefficient = self.solver.hourglass_coefficient
+        if self._hourglass_stiffness_for != coefficient:
+            self._hourglass_stiffness = np.empty(self.mesh.n_elements)
+            _hourglass_stiffness(self.shape_gradient, self.element_area,
+                                 self.element_lame_lambda, self.element_shear_modulus,
+                                 coefficient, self._hourglass_stiffness)
+            self._hourglass_stiffness_for = coefficient
+        return self._hourglass_stiffness
+
     def _check_node_arrays(self):
         """The node arrays a user may replace must stay what the driver reads them as: C-order
         float64 (n_node, 2) (its kernels read them through flat views, which do not copy)."""
@@ -798,7 +812,7 @@ class Simulation:
                 self._contact_force,
                 self.mesh.element_nodes, self.shape_gradient, self.element_area,
                 self.hourglass_vector, self.element_lame_lambda, self.element_shear_modulus,
-                self.solver.hourglass_coefficient, self.damping_beta,
+                self._element_hourglass_stiffness(), self.damping_beta,
                 self.element_force, self.element_stress, self.element_strain_energy,
                 self._element_damping_power, self._element_damping_energy,
                 self.mesh.cie_nodes, self.cie_weight, self.kn0, self.ks0,

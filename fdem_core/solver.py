@@ -249,7 +249,7 @@ def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild, first_is_n
              node_elem_ptr, node_elem_entry, node_cie_ptr, node_cie_entry, own_corner,
              node_cie_pair, node_cie_pair_count, internal_force, contact_force,
              element_nodes, shape_gradient, element_area, hourglass_vector,
-             element_lame_lambda, element_shear_modulus, hourglass_coefficient,
+             element_lame_lambda, element_shear_modulus, hourglass_stiffness,
              bulk_damping_beta,
              element_force, element_stress, element_strain_energy, element_damping_power,
              element_damping_energy,
@@ -375,7 +375,7 @@ def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild, first_is_n
             last = min(first + BLOCK, n_elements)
             _quad_forces(first, last, position, velocity, element_nodes, shape_gradient,
                          element_area, hourglass_vector, element_lame_lambda,
-                         element_shear_modulus, hourglass_coefficient, bulk_damping_beta,
+                         element_shear_modulus, hourglass_stiffness, bulk_damping_beta,
                          element_force, element_stress, element_strain_energy,
                          element_damping_power, element_damping_energy, dt, record)
             cie_first = cie_block_start[b]

@@ -9,6 +9,7 @@ import pytest
 from numba import njit, prange
 
 from fdem_core.bulk import (
+    _hourglass_stiffness,
     _quad_forces,
     assemble_nodal,
     bulk_geometry,
@@ -185,13 +186,13 @@ def test_kernel_in_prange_driver_is_bit_identical_to_serial():
     """The per-element kernel runs inside a parallel loop and gives the same bits."""
 
     @njit(parallel=True)
-    def parallel_driver(position, velocity, elements, B, area, gamma, lam, mu, c_hg, beta,
+    def parallel_driver(position, velocity, elements, B, area, gamma, lam, mu, k_hg, beta,
                         force, stress, energy, power, damping_energy, dt):
         # blocks of 5 elements (not a divisor of the element count: a short last block)
         n_blocks = (elements.shape[0] + 4) // 5
         for b in prange(n_blocks):
             _quad_forces(5 * b, min(5 * b + 5, elements.shape[0]), position, velocity, elements,
-                         B, area, gamma, lam, mu, c_hg, beta, force, stress, energy, power,
+                         B, area, gamma, lam, mu, k_hg, beta, force, stress, energy, power,
                          damping_energy, dt, True)
 
     rng = np.random.default_rng(20)
@@ -205,8 +206,11 @@ def test_kernel_in_prange_driver_is_bit_identical_to_serial():
     assert m % 5 != 0
     damping_energy = np.full(m, 0.5)
     dt = 1e-7
-    parallel_driver(x, v, elements, *geometry, np.full(m, LAME_LAMBDA), np.full(m, SHEAR_MODULUS),
-                    0.7, 1e-6, *parallel, damping_energy, dt)
+    lam = np.full(m, LAME_LAMBDA)
+    mu = np.full(m, SHEAR_MODULUS)
+    k_hg = np.empty(m)
+    _hourglass_stiffness(geometry[0], geometry[1], lam, mu, 0.7, k_hg)
+    parallel_driver(x, v, elements, *geometry, lam, mu, k_hg, 1e-6, *parallel, damping_energy, dt)
     for a, b in zip(serial, parallel, strict=True):
         assert np.array_equal(a, b)
     # the damping power times the step, added to the driver's damping energy in the kernel

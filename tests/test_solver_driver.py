@@ -299,6 +299,31 @@ def test_a_replaced_node_array_the_driver_cannot_read_in_place_is_refused():
     assert sim.step == 2 and sim.velocity[0, 0] > 0.0
 
 
+def test_the_hourglass_stiffness_follows_a_solver_put_in_place_between_runs():
+    """The element kernel reads a per-element hourglass stiffness made from the solver's
+    coefficient; after a run made it, a solver put in place with another coefficient is the
+    one the next steps use."""
+    import dataclasses
+
+    from fdem_core.bulk import _hourglass_stiffness
+
+    mesh = _breakable_discs(1)
+    base = fc.Simulation(mesh)
+    base.velocity[:] = 0.05 * np.random.default_rng(3).standard_normal((mesh.n_nodes, 2))
+    base.run(20)
+    switched = copy.deepcopy(base)
+    switched.solver = dataclasses.replace(base.solver, hourglass_coefficient=1.5)
+    assert base.solver.hourglass_coefficient != 1.5
+    base.run(30)
+    switched.run(30)
+    assert not np.array_equal(base.position, switched.position)
+    expected = np.empty(mesh.n_elements)
+    _hourglass_stiffness(switched.shape_gradient, switched.element_area,
+                         switched.element_lame_lambda, switched.element_shear_modulus, 1.5,
+                         expected)
+    np.testing.assert_array_equal(switched._hourglass_stiffness, expected)
+
+
 def test_the_call_inputs_are_the_supported_nodes_and_whether_a_load_is_applied():
     from fdem_core.solver import _supports_and_loads
 
