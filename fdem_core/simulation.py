@@ -113,6 +113,17 @@ def _incidence(items_nodes: np.ndarray, n_nodes: int):
     return ptr, order.astype(np.int64)
 
 
+def _first_entries(ptr: np.ndarray, entry: np.ndarray, width: int) -> np.ndarray:
+    """The first ``width`` entries of each node of the CSR map of :func:`_incidence`, in their
+    order, as a (n_nodes, width) int64 table with 0 in the unused slots."""
+    count = np.diff(ptr)
+    table = np.zeros((len(count), width), dtype=np.int64)
+    slot = np.arange(len(entry)) - np.repeat(ptr[:-1], count)
+    kept = slot < width
+    table[np.repeat(np.arange(len(count)), count)[kept], slot[kept]] = entry[kept]
+    return table
+
+
 def _two_slot_incidence(ptr: np.ndarray, entry: np.ndarray):
     """The CSR map of :func:`_incidence` as two slots per node, where no node has more entries.
 
@@ -123,10 +134,7 @@ def _two_slot_incidence(ptr: np.ndarray, entry: np.ndarray):
     count = np.diff(ptr)
     if len(count) and count.max() > 2:
         return np.zeros((0, 2), dtype=np.int64), np.zeros(0, dtype=np.int8)
-    pair = np.zeros((len(count), 2), dtype=np.int64)
-    slot = np.arange(len(entry)) - np.repeat(ptr[:-1], count)
-    pair[np.repeat(np.arange(len(count)), count), slot] = entry
-    return pair, count.astype(np.int8)
+    return _first_entries(ptr, entry, 2), count.astype(np.int8)
 
 
 def _segment_fans(mesh: Mesh, seg_nodes: np.ndarray, seg_element: np.ndarray):
@@ -275,6 +283,10 @@ class Simulation:
         self._own_corner = bool(n == 4 * m
                                 and np.array_equal(mesh.element_nodes.ravel(), np.arange(n))
                                 and len(self._node_cie_pair) == n)
+        # Otherwise (nodes shared by elements) the gather reads each node's first four element
+        # entries from a table too, and only the entries beyond from the incidence.
+        self._node_elem_four = (np.zeros((0, 4), dtype=np.int64) if self._own_corner else
+                                _first_entries(self._node_elem_ptr, self._node_elem_entry, 4))
         self._cie_block_start = _solver.cie_block_ranges(mesh.cie_elements[:, 0], m)
 
         # Contact surfaces: every element edge is a potential segment.
@@ -807,7 +819,8 @@ class Simulation:
                 self.position, self.velocity, self.velocity_previous, self.mass, self.fixed,
                 self.prescribed_velocity, fixed_nodes, self.applied_force, has_applied,
                 self._reaction_previous, self._node_elem_ptr, self._node_elem_entry,
-                self._node_cie_ptr, self._node_cie_entry, self._own_corner,
+                self._node_elem_four, self._node_cie_ptr, self._node_cie_entry,
+                self._own_corner,
                 self._node_cie_pair, self._node_cie_pair_count, self._internal_force,
                 self._contact_force,
                 self.mesh.element_nodes, self.shape_gradient, self.element_area,

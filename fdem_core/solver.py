@@ -142,17 +142,18 @@ def cie_block_ranges(cie_face_a_element, n_elements, block=BLOCK):
 
 
 @njit(cache=True)
-def _gathered_forces(first, last, node_elem_ptr, node_elem_entry, node_cie_ptr, node_cie_entry,
-                     own_corner, node_cie_pair, node_cie_pair_count, element_corners,
-                     cie_corners, internal_force):
+def _gathered_forces(first, last, node_elem_ptr, node_elem_entry, node_elem_four, node_cie_ptr,
+                     node_cie_entry, own_corner, node_cie_pair, node_cie_pair_count,
+                     element_corners, cie_corners, internal_force):
     """Internal force (N/m) on nodes ``first <= i < last``: their elements' and CIEs' corner
     forces, gathered in a fixed order (no scatter-add, so the sum is the same whatever the
     thread count). An entry is ``4 * item + corner``.
 
-    ``element_corners``, ``cie_corners``, ``internal_force`` and ``node_cie_pair`` are the flat
-    (C-order) views of ``element_force`` (n_element, 4, 2), ``cie_force`` (n_cie, 4, 2), the
-    internal force (n_node, 2) and the (n_node, 2) table below, made once by the caller (a
-    reshape is a call into Numba's runtime: made per block, the views cost 1.5 % of a step).
+    ``element_corners``, ``cie_corners``, ``internal_force``, ``node_cie_pair`` and
+    ``node_elem_four`` are the flat (C-order) views of ``element_force`` (n_element, 4, 2),
+    ``cie_force`` (n_cie, 4, 2), the internal force (n_node, 2) and the (n_node, 2) and
+    (n_node, 4) tables below, made once by the caller (a reshape is a call into Numba's
+    runtime: made per block, the views cost 1.5 % of a step).
 
     ``own_corner``: node ``i`` is corner ``i % 4`` of element ``i // 4`` and of no other, and
     the corner of at most two CIEs (a breakable mesh from
@@ -162,6 +163,12 @@ def _gathered_forces(first, last, node_elem_ptr, node_elem_entry, node_cie_ptr, 
     ones left out by a select, not a branch. The same sum as the general gather, bit for bit;
     it does not stall on a count that changes from node to node (a quarter of the nodes of a
     disc mesh have one CIE, the others two), and costs half as much.
+
+    Otherwise (nodes shared by elements) a node's first four element entries are read from
+    ``node_elem_four`` (n_node, 4), in the incidence's order with 0 in the unused slots, and
+    left out by selects as above; only a node of more than four elements reads the others from
+    the incidence. The same sum as a loop over the incidence (1.25-1.35x as fast, on a disc
+    mesh whose nodes have two to seven elements).
     """
     # Flat views, with the block's nodes indexed from 0: with literal row lengths and indices
     # the compiler knows are not negative, an address is a shift and an add (1.3x as fast as
@@ -190,11 +197,31 @@ def _gathered_forces(first, last, node_elem_ptr, node_elem_entry, node_cie_ptr, 
             block_force[2 * j + 1] = fy
         return
     block_cie_ptr = node_cie_ptr[first:last + 1]
+    block_elem_ptr = node_elem_ptr[first:last + 1]
+    four = node_elem_four[4 * first:4 * last]
     for j in range(last - first):
-        i = first + j
-        fx = 0.0
-        fy = 0.0
-        for q in range(node_elem_ptr[i], node_elem_ptr[i + 1]):
+        n = block_elem_ptr[j + 1] - block_elem_ptr[j]
+        entry_0 = 2 * four[4 * j]
+        entry_1 = 2 * four[4 * j + 1]
+        entry_2 = 2 * four[4 * j + 2]
+        entry_3 = 2 * four[4 * j + 3]
+        x0 = element_corners[entry_0]
+        y0 = element_corners[entry_0 + 1]
+        x1 = element_corners[entry_1]
+        y1 = element_corners[entry_1 + 1]
+        x2 = element_corners[entry_2]
+        y2 = element_corners[entry_2 + 1]
+        x3 = element_corners[entry_3]
+        y3 = element_corners[entry_3 + 1]
+        fx = 0.0 + x0 if n >= 1 else 0.0
+        fy = 0.0 + y0 if n >= 1 else 0.0
+        fx = fx + x1 if n >= 2 else fx
+        fy = fy + y1 if n >= 2 else fy
+        fx = fx + x2 if n >= 3 else fx
+        fy = fy + y2 if n >= 3 else fy
+        fx = fx + x3 if n >= 4 else fx
+        fy = fy + y3 if n >= 4 else fy
+        for q in range(block_elem_ptr[j] + 4, block_elem_ptr[j + 1]):
             entry = 2 * node_elem_entry[q]
             fx += element_corners[entry]
             fy += element_corners[entry + 1]
@@ -246,8 +273,8 @@ def _undamped_velocity_update(first, last, dt, velocity, velocity_previous, mass
 def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild, first_is_new,
              position, velocity, velocity_previous, mass, fixed, prescribed_velocity,
              fixed_nodes, applied_force, has_applied_force, reaction_previous,
-             node_elem_ptr, node_elem_entry, node_cie_ptr, node_cie_entry, own_corner,
-             node_cie_pair, node_cie_pair_count, internal_force, contact_force,
+             node_elem_ptr, node_elem_entry, node_elem_four, node_cie_ptr, node_cie_entry,
+             own_corner, node_cie_pair, node_cie_pair_count, internal_force, contact_force,
              element_nodes, shape_gradient, element_area, hourglass_vector,
              element_lame_lambda, element_shear_modulus, hourglass_stiffness,
              bulk_damping_beta,
@@ -308,6 +335,7 @@ def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild, first_is_n
     element_corners = element_force.reshape(-1)
     cie_corners = cie_force.reshape(-1)
     flat_node_cie_pair = node_cie_pair.reshape(-1)
+    flat_node_elem_four = node_elem_four.reshape(-1)
     for k in range(n_steps):
         step = step_start + k
         # 1. Move walls and nodes.
@@ -394,10 +422,10 @@ def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild, first_is_n
         for b in prange((n_nodes + BLOCK - 1) // BLOCK):
             first = b * BLOCK
             last = min(first + BLOCK, n_nodes)
-            _gathered_forces(first, last, node_elem_ptr, node_elem_entry, node_cie_ptr,
-                             node_cie_entry, own_corner, flat_node_cie_pair,
-                             node_cie_pair_count, element_corners, cie_corners,
-                             flat_internal_force)
+            _gathered_forces(first, last, node_elem_ptr, node_elem_entry,
+                             flat_node_elem_four, node_cie_ptr, node_cie_entry, own_corner,
+                             flat_node_cie_pair, node_cie_pair_count, element_corners,
+                             cie_corners, flat_internal_force)
         # 4. Contact forces. Every contact force acts on a contact node (slaves, the ends of
         # active segments, wall contacts), so only those entries are cleared; the others stay
         # zero (Simulation._refresh_contact_surfaces zeroes the nodes it takes off the list).

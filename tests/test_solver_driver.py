@@ -6,6 +6,8 @@ import numpy as np
 import pytest
 
 import fdem_core as fc
+from fdem_core.bulk import assemble_nodal
+from fdem_core.simulation import _first_entries
 from fdem_core.solver import BLOCK, cie_block_ranges
 
 
@@ -247,6 +249,8 @@ def test_the_gather_of_a_breakable_mesh_reads_no_element_incidence_and_sums_the_
         sim = fc.Simulation(mesh)
         assert sim._own_corner  # detected
         sim._own_corner = own_corner
+        if not own_corner:  # the general gather's table, which a breakable model does not keep
+            sim._node_elem_four = _first_entries(sim._node_elem_ptr, sim._node_elem_entry, 4)
         rng = np.random.default_rng(13)
         sim.velocity[:] = 0.05 * rng.standard_normal(sim.velocity.shape)
         sim.run(300)
@@ -257,6 +261,25 @@ def test_the_gather_of_a_breakable_mesh_reads_no_element_incidence_and_sums_the_
     np.testing.assert_array_equal(runs[0]._internal_force, runs[1]._internal_force)
     nodes, quads = fc.mesh_disc(0.02, 0.02 / 16)
     assert not fc.Simulation(fc.make_mesh(nodes, quads))._own_corner  # shared nodes
+
+
+def test_the_gather_of_shared_nodes_sums_in_element_order_beyond_four_elements_too():
+    """Where elements share nodes, the driver reads each node's first four element entries from
+    a table (the unused ones left out by a select) and the others from the incidence; the sum
+    must be the serial assembly's, in element order, bit for bit, at nodes of two to seven
+    elements alike."""
+    nodes, quads = fc.mesh_disc(0.02, 0.02 / 16)
+    sim = fc.Simulation(fc.make_mesh(nodes, quads))
+    counts = np.diff(sim._node_elem_ptr)
+    assert counts.min() <= 2 and counts.max() > 4  # both the selects and the rest are used
+    sim.velocity[:] = 0.05 * np.random.default_rng(5).standard_normal(sim.velocity.shape)
+    sim.run(40)
+    assert np.abs(sim._internal_force).max() > 0.0
+    np.testing.assert_array_equal(
+        sim._internal_force, assemble_nodal(sim.mesh.element_nodes, sim.element_force,
+                                            sim.mesh.n_nodes))
+    four = _first_entries(np.array([0, 0, 2, 7]), np.arange(7) + 10, 4)
+    np.testing.assert_array_equal(four, [[0, 0, 0, 0], [10, 11, 0, 0], [12, 13, 14, 15]])
 
 
 def test_the_two_slot_incidence_keeps_each_nodes_entries_in_order_or_is_empty():
