@@ -141,7 +141,7 @@ def cie_block_ranges(cie_face_a_element, n_elements, block=BLOCK):
     return start
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _gathered_forces(first, last, node_elem_ptr, node_elem_entry, node_elem_four, node_cie_ptr,
                      node_cie_entry, own_corner, node_cie_pair, node_cie_pair_count,
                      element_corners, cie_corners, internal_force):
@@ -169,6 +169,9 @@ def _gathered_forces(first, last, node_elem_ptr, node_elem_entry, node_elem_four
     left out by selects as above; only a node of more than four elements reads the others from
     the incidence. The same sum as a loop over the incidence (1.25-1.35x as fast, on a disc
     mesh whose nodes have two to seven elements).
+
+    Inlined into the caller's parallel loop (breakable gather 1.16x, 1 thread, 43200 nodes; see
+    :func:`_undamped_velocity_update`).
     """
     # Flat views, with the block's nodes indexed from 0: with literal row lengths and indices
     # the compiler knows are not negative, an address is a shift and an add (1.3x as fast as
@@ -233,7 +236,7 @@ def _gathered_forces(first, last, node_elem_ptr, node_elem_entry, node_elem_four
         block_force[2 * j + 1] = fy
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _undamped_velocity_update(first, last, dt, velocity, velocity_previous, mass, applied_force,
                               has_applied_force, contact_force, internal_force, record):
     """``v += dt (f_ext + f_contact - f_int) / m`` for nodes ``first <= i < last``, without
@@ -245,7 +248,9 @@ def _undamped_velocity_update(first, last, dt, velocity, velocity_previous, mass
     caller (see :func:`_gathered_forces`); ``mass`` is (n_node,). On the block's views, indexed
     from 0 and without a branch per dof, the compiler turns the loop into vector code,
     divisions included (each lane is an IEEE division: the same bits as one at a time), 4x as
-    fast as the loop with the supports' and the damping's tests in it.
+    fast as the loop with the supports' and the damping's tests in it. Only where it is inlined
+    into the caller's parallel loop, though: called as a function of its own, the same loop ran
+    3x slower (1 thread, 43200 nodes: 2.9 against 0.9-1.0 ns per node).
     """
     v = velocity[2 * first:2 * last]
     m = mass[first:last]
