@@ -260,6 +260,11 @@ class Simulation:
         c = mesh.n_cie
         ref = mesh.reference_position
         cn = mesh.cie_nodes
+        # (the CIE kernel indexes nodes unsigned: an index outside the nodes must not reach it)
+        if c and (cn.dtype.kind not in "iu" or cn.ndim != 2 or cn.shape[1] != 4
+                  or cn.min() < 0 or cn.max() >= n):
+            raise ValueError(f"mesh.cie_nodes must be integer node indices in [0, {n}) of shape "
+                             f"(n_cie, 4), got {cn.dtype} of shape {cn.shape}")
         self.cie_weight = 0.5 * np.linalg.norm(ref[cn[:, 1]] - ref[cn[:, 0]], axis=1)
         cie_size = np.sqrt(0.5 * self.element_area[mesh.cie_elements].sum(axis=1)) if c else \
             np.zeros(0)

@@ -347,6 +347,20 @@ def test_the_hourglass_stiffness_follows_a_solver_put_in_place_between_runs():
     np.testing.assert_array_equal(switched._hourglass_stiffness, expected)
 
 
+def test_a_cie_node_index_outside_the_nodes_is_refused_before_the_kernel_reads_it():
+    """The CIE kernel indexes nodes unsigned (no wraparound): a mesh whose CIE corners are not
+    node indices is refused by Simulation, with a message."""
+    import dataclasses
+
+    mesh = _breakable_discs(1)
+    for bad in (-1, mesh.n_nodes):
+        corners = mesh.cie_nodes.copy()
+        corners[3, 2] = bad
+        with pytest.raises(ValueError, match="mesh.cie_nodes must be integer node indices"):
+            fc.Simulation(dataclasses.replace(mesh, cie_nodes=corners))
+    fc.Simulation(mesh)  # the mesh itself is fine
+
+
 def test_the_call_inputs_are_the_supported_nodes_and_whether_a_load_is_applied():
     from fdem_core.solver import _supports_and_loads
 
