@@ -96,22 +96,18 @@ def _bulk_and_cohesive_phase(repeats, step, position, velocity, element_nodes, s
 
 @njit(parallel=True, cache=True)
 def _gather_phase(repeats, node_elem_ptr, node_elem_entry, node_elem_four, node_cie_ptr,
-                  node_cie_entry, own_corner, node_cie_pair, node_cie_pair_count, element_force,
-                  cie_force, internal_force):
-    n_nodes = internal_force.shape[0]
-    element_corners = element_force.reshape(-1)
-    cie_corners = cie_force.reshape(-1)
-    flat_internal_force = internal_force.reshape(-1)
-    flat_node_cie_pair = node_cie_pair.reshape(-1)
-    flat_node_elem_four = node_elem_four.reshape(-1)
+                  node_cie_entry, own_corner, node_cie_pair, node_cie_pair_count,
+                  element_corners, cie_corners, internal_force):
+    # (the tables and force arrays as flat views, as the driver passes them)
+    n_nodes = node_elem_ptr.shape[0] - 1
     for _ in range(repeats):
         for b in prange((n_nodes + BLOCK - 1) // BLOCK):
             first = b * BLOCK
             last = min(first + BLOCK, n_nodes)
-            _gathered_forces(first, last, node_elem_ptr, node_elem_entry,
-                             flat_node_elem_four, node_cie_ptr, node_cie_entry, own_corner,
-                             flat_node_cie_pair, node_cie_pair_count, element_corners,
-                             cie_corners, flat_internal_force)
+            _gathered_forces(first, last, node_elem_ptr, node_elem_entry, node_elem_four,
+                             node_cie_ptr, node_cie_entry, own_corner, node_cie_pair,
+                             node_cie_pair_count, element_corners, cie_corners,
+                             internal_force)
 
 
 @njit(parallel=True, cache=True)
@@ -255,10 +251,11 @@ def phase_times(sim, repeats: int = 20) -> dict:
     # what the CIEs add to the driver's element loop
     out["cohesive"] = (both[0] - out["bulk"][0], both[1] - out["bulk"][1])
     out["gather"] = _timed(_gather_phase, repeats, sim._node_elem_ptr, sim._node_elem_entry,
-                           sim._node_elem_four, sim._node_cie_ptr, sim._node_cie_entry,
-                           sim._own_corner,
-                           sim._node_cie_pair, sim._node_cie_pair_count, sim.element_force,
-                           sim.cie_state.cie_force, np.zeros_like(sim._internal_force))
+                           sim._node_elem_four.reshape(-1), sim._node_cie_ptr,
+                           sim._node_cie_entry, sim._own_corner,
+                           sim._node_cie_pair.reshape(-1), sim._node_cie_pair_count,
+                           sim.element_force.reshape(-1), sim.cie_state.cie_force.reshape(-1),
+                           np.zeros(sim._internal_force.size))
     capacity = sim._pair_node.shape[0]
     out["contact_narrow"] = _timed(
         _narrow_phase, repeats, sim.dt, sim.position, sim.velocity, sim.mass,
