@@ -14,7 +14,8 @@ Python:
 * ``gather``: the per-node sum of element and CIE corner forces;
 * ``contact_narrow``: node-to-segment and node-to-wall forces of the current pair list;
 * ``contact_broad``: one rebuild of the Verlet pair list (cell grid);
-* ``integration``: the node moves and the velocity update.
+* ``integration``: the node moves and the velocity update (without local damping, as in the
+  benchmark's cases; with it the driver runs a slower loop with a branch per dof).
 
 The kernels run as in most of the driver's steps: without recording the stresses and stored
 energies, which the driver writes in the last step of a call only.
@@ -144,7 +145,7 @@ def _narrow_phase(repeats, dt, position, velocity, mass, contact_nodes, contact_
 def _integration_phase(repeats, dt, position, velocity, mass, contact_force, internal_force):
     # The driver's two node loops (move, velocity update without local damping), on scratch
     # copies, as in a step that does not record (the previous velocities are then kept for the
-    # contact nodes and supports only, left out here).
+    # supports and, in a step with contact, the contact nodes only: left out here).
     n_nodes = position.shape[0]
     flat_velocity = velocity.reshape(-1)
     flat_contact_force = contact_force.reshape(-1)

@@ -283,9 +283,11 @@ class Simulation:
         self._node_cie_ptr, self._node_cie_entry = _incidence(cn, n)
         # Every node its own element's corner and the corner of at most two CIEs (breakable
         # meshes): the gather reads no element incidence, and the CIE entries from two slots.
+        # (It reads both slots of every node, so there must be a CIE force to read: a mesh of
+        # one-quad grains without CIEs takes the general gather.)
         self._node_cie_pair, self._node_cie_pair_count = _two_slot_incidence(
             self._node_cie_ptr, self._node_cie_entry)
-        self._own_corner = bool(n == 4 * m
+        self._own_corner = bool(n == 4 * m and c > 0
                                 and np.array_equal(mesh.element_nodes.ravel(), np.arange(n))
                                 and len(self._node_cie_pair) == n)
         # Otherwise (nodes shared by elements) the gather reads each node's first four element
@@ -782,7 +784,9 @@ class Simulation:
 
     def _element_hourglass_stiffness(self):
         """Per-element hourglass stiffness (Pa) for the element kernel, made again only
-        when the solver's hourglass coefficient is not the one it was made for."""
+        when the solver's hourglass coefficient is not the one it was made for. The reference
+        geometry and the element Lamé constants it is made of are fixed at construction, as
+        the nodal masses and the time step made of them are."""
         coefficient = self.solver.hourglass_coefficient
         if self._hourglass_stiffness_for != coefficient:
             self._hourglass_stiffness = np.empty(self.mesh.n_elements)

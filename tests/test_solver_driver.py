@@ -282,6 +282,49 @@ def test_the_gather_of_shared_nodes_sums_in_element_order_beyond_four_elements_t
     np.testing.assert_array_equal(four, [[0, 0, 0, 0], [10, 11, 0, 0], [12, 13, 14, 15]])
 
 
+def test_one_quad_grains_without_cies_take_the_general_gather():
+    """Nodes that are their own element's corners but no CIE's: the breakable gather would read
+    CIE forces that do not exist, so the general gather sums them (as the serial assembly)."""
+    quad = np.array([[0.0, 0.0], [1e-3, 0.0], [1e-3, 1e-3], [0.0, 1e-3]])
+    corners = np.array([[0, 1, 2, 3]])
+    sim = fc.Simulation(fc.combine_meshes([(quad, corners), (quad + [3e-3, 0.0], corners)]))
+    assert sim.mesh.n_cie == 0 and not sim._own_corner
+    sim.velocity[:] = 0.05 * np.random.default_rng(8).standard_normal(sim.velocity.shape)
+    sim.run(20)
+    assert np.abs(sim._internal_force).max() > 0.0
+    np.testing.assert_array_equal(
+        sim._internal_force, assemble_nodal(sim.mesh.element_nodes, sim.element_force,
+                                            sim.mesh.n_nodes))
+
+
+def test_contact_that_starts_inside_a_call_reads_the_same_previous_velocities():
+    """Without walls and before the discs come near, a step has no contact and the driver
+    keeps no previous velocity of the contact nodes; in the step whose pair list first holds a
+    pair it keeps them again, for the dashpot works. A run in one call must be the run in calls
+    of one step (each of which keeps every node's previous velocity), bit for bit."""
+    runs = []
+    for chunk in (2600, 1):
+        nodes, quads = fc.mesh_disc(0.01, 0.01 / 8)
+        mesh = fc.combine_meshes([(nodes, quads), (nodes + [0.0106, 0.002], quads)])
+        sim = fc.Simulation(mesh)
+        right = mesh.node_body() == 1
+        sim.velocity[~right, 0] = 2.0
+        sim.velocity[right, 0] = -2.0
+        sim.run(1)
+        assert sim._pair_count[0] == 0  # no contact at first
+        for _ in range(2600 // chunk):
+            sim.run(chunk)
+        runs.append(sim)
+    one_call, step_by_step = runs
+    energy = one_call.energy()
+    right = one_call.mesh.node_body() == 1
+    assert one_call.velocity[~right, 0].mean() < -1.0  # the discs met and bounced back
+    assert energy["damping_energy"] > 1e-3  # the contact dashpots worked
+    np.testing.assert_array_equal(one_call.position, step_by_step.position)
+    np.testing.assert_array_equal(one_call.velocity, step_by_step.velocity)
+    assert energy == step_by_step.energy()
+
+
 def test_the_two_slot_incidence_keeps_each_nodes_entries_in_order_or_is_empty():
     """The breakable gather reads a node's CIE entries from two slots: the CSR entries in their
     order, 0 in an unused slot; a node with three entries leaves the general gather in charge."""
