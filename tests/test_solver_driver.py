@@ -11,17 +11,24 @@ from fdem_core.simulation import _first_entries
 from fdem_core.solver import BLOCK, cie_block_ranges
 
 
-def _colliding_discs(min_pairs_capacity: int):
+def _approaching_discs(offset: float = 0.0102):
+    """Two unbreakable discs (diameter 0.01 m), the second ``offset`` m to the right and 2 mm
+    up, moving towards each other at 2 m/s each; not yet run."""
     nodes, quads = fc.mesh_disc(0.01, 0.01 / 8)
-    mesh = fc.combine_meshes([(nodes, quads), (nodes + [0.0102, 0.002], quads)])
+    mesh = fc.combine_meshes([(nodes, quads), (nodes + [offset, 0.002], quads)])
     sim = fc.Simulation(mesh)
+    right = mesh.node_body() == 1
+    sim.velocity[~right, 0] = 2.0
+    sim.velocity[right, 0] = -2.0
+    return sim
+
+
+def _colliding_discs(min_pairs_capacity: int):
+    sim = _approaching_discs()
     sim.min_pairs_capacity = min_pairs_capacity
     sim._pairs_capacity = 0
     sim._pair_count[0] = 0
     sim._allocate_pairs(min_pairs_capacity)
-    right = mesh.node_body() == 1
-    sim.velocity[~right, 0] = 2.0
-    sim.velocity[right, 0] = -2.0
     sim.run(4000)
     return sim
 
@@ -109,12 +116,7 @@ def test_contact_forces_act_on_contact_nodes_and_balance():
     """Each step's contact forces are the step's own: the driver clears only the contact
     nodes' entries, the only ones a contact writes. Two discs pressed together, and a crushed
     disc on its platens after CIE failures (contact surfaces refreshed)."""
-    nodes, quads = fc.mesh_disc(0.01, 0.01 / 8)
-    mesh = fc.combine_meshes([(nodes, quads), (nodes + [0.0102, 0.002], quads)])
-    discs = fc.Simulation(mesh)
-    right = mesh.node_body() == 1
-    discs.velocity[~right, 0] = 2.0
-    discs.velocity[right, 0] = -2.0
+    discs = _approaching_discs()
     discs.run(1100)  # mid-collision (they touch from about step 1000 to 1200)
     assert len(discs.contacts()["body_b"]) > 0
     _assert_contact_forces_are_this_steps(discs)
@@ -263,6 +265,17 @@ def test_the_gather_of_a_breakable_mesh_reads_no_element_incidence_and_sums_the_
     assert not fc.Simulation(fc.make_mesh(nodes, quads))._own_corner  # shared nodes
 
 
+def _assert_the_gather_sums_as_the_serial_assembly(sim, seed, steps):
+    """Kick ``sim`` at random, run it, and compare the driver's internal forces (a mesh
+    without CIEs) with the serial assembly of its element forces, in element order."""
+    sim.velocity[:] = 0.05 * np.random.default_rng(seed).standard_normal(sim.velocity.shape)
+    sim.run(steps)
+    assert np.abs(sim._internal_force).max() > 0.0
+    np.testing.assert_array_equal(
+        sim._internal_force, assemble_nodal(sim.mesh.element_nodes, sim.element_force,
+                                            sim.mesh.n_nodes))
+
+
 def test_the_gather_of_shared_nodes_sums_in_element_order_beyond_four_elements_too():
     """Where elements share nodes, the driver reads each node's first four element entries from
     a table (the unused ones left out by a select) and the others from the incidence; the sum
@@ -272,12 +285,7 @@ def test_the_gather_of_shared_nodes_sums_in_element_order_beyond_four_elements_t
     sim = fc.Simulation(fc.make_mesh(nodes, quads))
     counts = np.diff(sim._node_elem_ptr)
     assert counts.min() <= 2 and counts.max() > 4  # both the selects and the rest are used
-    sim.velocity[:] = 0.05 * np.random.default_rng(5).standard_normal(sim.velocity.shape)
-    sim.run(40)
-    assert np.abs(sim._internal_force).max() > 0.0
-    np.testing.assert_array_equal(
-        sim._internal_force, assemble_nodal(sim.mesh.element_nodes, sim.element_force,
-                                            sim.mesh.n_nodes))
+    _assert_the_gather_sums_as_the_serial_assembly(sim, seed=5, steps=40)
     four = _first_entries(np.array([0, 0, 2, 7]), np.arange(7) + 10, 4)
     np.testing.assert_array_equal(four, [[0, 0, 0, 0], [10, 11, 0, 0], [12, 13, 14, 15]])
 
@@ -289,12 +297,7 @@ def test_one_quad_grains_without_cies_take_the_general_gather():
     corners = np.array([[0, 1, 2, 3]])
     sim = fc.Simulation(fc.combine_meshes([(quad, corners), (quad + [3e-3, 0.0], corners)]))
     assert sim.mesh.n_cie == 0 and not sim._own_corner
-    sim.velocity[:] = 0.05 * np.random.default_rng(8).standard_normal(sim.velocity.shape)
-    sim.run(20)
-    assert np.abs(sim._internal_force).max() > 0.0
-    np.testing.assert_array_equal(
-        sim._internal_force, assemble_nodal(sim.mesh.element_nodes, sim.element_force,
-                                            sim.mesh.n_nodes))
+    _assert_the_gather_sums_as_the_serial_assembly(sim, seed=8, steps=20)
 
 
 def test_contact_that_starts_inside_a_call_reads_the_same_previous_velocities():
@@ -304,12 +307,7 @@ def test_contact_that_starts_inside_a_call_reads_the_same_previous_velocities():
     of one step (each of which keeps every node's previous velocity), bit for bit."""
     runs = []
     for chunk in (2600, 1):
-        nodes, quads = fc.mesh_disc(0.01, 0.01 / 8)
-        mesh = fc.combine_meshes([(nodes, quads), (nodes + [0.0106, 0.002], quads)])
-        sim = fc.Simulation(mesh)
-        right = mesh.node_body() == 1
-        sim.velocity[~right, 0] = 2.0
-        sim.velocity[right, 0] = -2.0
+        sim = _approaching_discs(offset=0.0106)
         sim.run(1)
         assert sim._pair_count[0] == 0  # no contact at first
         for _ in range(2600 // chunk):
