@@ -97,7 +97,7 @@ def _bulk_and_cohesive_phase(repeats, step, position, velocity, element_nodes, s
 
 @njit(parallel=True, cache=True)
 def _gather_phase(repeats, node_elem_ptr, node_elem_entry, node_elem_four, node_cie_ptr,
-                  node_cie_entry, own_corner, node_cie_pair, node_cie_pair_count,
+                  node_cie_entry, own_corner, node_cie_pair,
                   element_corners, cie_corners, internal_force):
     # (the tables and force arrays as flat views, as the driver passes them)
     n_nodes = node_elem_ptr.shape[0] - 1
@@ -107,7 +107,7 @@ def _gather_phase(repeats, node_elem_ptr, node_elem_entry, node_elem_four, node_
             last = min(first + BLOCK, n_nodes)
             _gathered_forces(first, last, node_elem_ptr, node_elem_entry, node_elem_four,
                              node_cie_ptr, node_cie_entry, own_corner, node_cie_pair,
-                             node_cie_pair_count, element_corners, cie_corners,
+                             element_corners, cie_corners,
                              internal_force)
 
 
@@ -254,7 +254,7 @@ def phase_times(sim, repeats: int = 20) -> dict:
     out["gather"] = _timed(_gather_phase, repeats, sim._node_elem_ptr, sim._node_elem_entry,
                            sim._node_elem_four.reshape(-1), sim._node_cie_ptr,
                            sim._node_cie_entry, sim._own_corner,
-                           sim._node_cie_pair.reshape(-1), sim._node_cie_pair_count,
+                           sim._node_cie_pair.reshape(-1),
                            sim.element_force.reshape(-1), sim.cie_state.cie_force.reshape(-1),
                            np.zeros(sim._internal_force.size))
     capacity = sim._pair_node.shape[0]

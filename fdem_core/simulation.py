@@ -127,14 +127,14 @@ def _first_entries(ptr: np.ndarray, entry: np.ndarray, width: int) -> np.ndarray
 def _two_slot_incidence(ptr: np.ndarray, entry: np.ndarray):
     """The CSR map of :func:`_incidence` as two slots per node, where no node has more entries.
 
-    Returns ``(pair, count)``: ``pair`` (n_nodes, 2) int64 holds each node's entries in their
-    CSR order, 0 in an unused slot; ``count`` (n_nodes,) int8 how many are used. Both are
-    empty, with ``n_nodes = 0``, if a node has more than two entries.
+    Returns (n_nodes, 2) int64: each node's entries in their CSR order, 0 in an unused slot
+    (how many are used is ``ptr[i + 1] - ptr[i]``); empty, with ``n_nodes = 0``, if a node has
+    more than two entries.
     """
     count = np.diff(ptr)
     if len(count) and count.max() > 2:
-        return np.zeros((0, 2), dtype=np.int64), np.zeros(0, dtype=np.int8)
-    return _first_entries(ptr, entry, 2), count.astype(np.int8)
+        return np.zeros((0, 2), dtype=np.int64)
+    return _first_entries(ptr, entry, 2)
 
 
 def _segment_fans(mesh: Mesh, seg_nodes: np.ndarray, seg_element: np.ndarray):
@@ -285,8 +285,7 @@ class Simulation:
         # meshes): the gather reads no element incidence, and the CIE entries from two slots.
         # (It reads both slots of every node, so there must be a CIE force to read: a mesh of
         # one-quad grains without CIEs takes the general gather.)
-        self._node_cie_pair, self._node_cie_pair_count = _two_slot_incidence(
-            self._node_cie_ptr, self._node_cie_entry)
+        self._node_cie_pair = _two_slot_incidence(self._node_cie_ptr, self._node_cie_entry)
         self._own_corner = bool(n == 4 * m and c > 0
                                 and np.array_equal(mesh.element_nodes.ravel(), np.arange(n))
                                 and len(self._node_cie_pair) == n)
@@ -830,7 +829,7 @@ class Simulation:
                 self._reaction_previous, self._node_elem_ptr, self._node_elem_entry,
                 self._node_elem_four, self._node_cie_ptr, self._node_cie_entry,
                 self._own_corner,
-                self._node_cie_pair, self._node_cie_pair_count, self._internal_force,
+                self._node_cie_pair, self._internal_force,
                 self._contact_force,
                 self.mesh.element_nodes, self.shape_gradient, self.element_area,
                 self.hourglass_vector, self.element_lame_lambda, self.element_shear_modulus,

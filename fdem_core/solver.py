@@ -143,8 +143,8 @@ def cie_block_ranges(cie_face_a_element, n_elements, block=BLOCK):
 
 @njit(cache=True, inline="always")
 def _gathered_forces(first, last, node_elem_ptr, node_elem_entry, node_elem_four, node_cie_ptr,
-                     node_cie_entry, own_corner, node_cie_pair, node_cie_pair_count,
-                     element_corners, cie_corners, internal_force):
+                     node_cie_entry, own_corner, node_cie_pair, element_corners, cie_corners,
+                     internal_force):
     """Internal force (N/m) on nodes ``first <= i < last``: their elements' and CIEs' corner
     forces, gathered in a fixed order (no scatter-add, so the sum is the same whatever the
     thread count). An entry is ``4 * item + corner``.
@@ -158,11 +158,11 @@ def _gathered_forces(first, last, node_elem_ptr, node_elem_entry, node_elem_four
     ``own_corner``: node ``i`` is corner ``i % 4`` of element ``i // 4`` and of no other, and
     the corner of at most two CIEs (a breakable mesh from
     :func:`fdem_core.mesh.insert_cohesive_elements`). Its element entry is then ``i``, and its
-    CIE entries are the first ``node_cie_pair_count[i]`` of ``node_cie_pair[i]`` (the entries
-    of the incidence, in its order; the others are 0): both slots are read and the missing
-    ones left out by a select, not a branch. The same sum as the general gather, bit for bit;
-    it does not stall on a count that changes from node to node (a quarter of the nodes of a
-    disc mesh have one CIE, the others two), and costs half as much.
+    CIE entries are the first ``node_cie_ptr[i + 1] - node_cie_ptr[i]`` of ``node_cie_pair[i]``
+    (the entries of the incidence, in its order; the others are 0): both slots are read and the
+    missing ones left out by a select, not a branch. The same sum as the general gather, bit
+    for bit; it does not stall on a count that changes from node to node (a quarter of the
+    nodes of a disc mesh have one CIE, the others two), and costs half as much.
 
     Otherwise (nodes shared by elements) a node's first four element entries are read from
     ``node_elem_four`` (n_node, 4), in the incidence's order with 0 in the unused slots, and
@@ -180,7 +180,7 @@ def _gathered_forces(first, last, node_elem_ptr, node_elem_entry, node_elem_four
     if own_corner:
         own = element_corners[2 * first:2 * last]
         pair = node_cie_pair[2 * first:2 * last]
-        count = node_cie_pair_count[first:last]
+        block_cie_ptr = node_cie_ptr[first:last + 1]
         for j in range(last - first):
             entry_0 = 2 * pair[2 * j]
             entry_1 = 2 * pair[2 * j + 1]
@@ -191,7 +191,7 @@ def _gathered_forces(first, last, node_elem_ptr, node_elem_entry, node_elem_four
             # (0.0 + f, as the general gather starts: the same sign of a zero)
             fx = 0.0 + own[2 * j]
             fy = 0.0 + own[2 * j + 1]
-            n = count[j]
+            n = block_cie_ptr[j + 1] - block_cie_ptr[j]
             fx = fx + x0 if n >= 1 else fx
             fy = fy + y0 if n >= 1 else fy
             fx = fx + x1 if n >= 2 else fx
@@ -279,7 +279,7 @@ def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild, first_is_n
              position, velocity, velocity_previous, mass, fixed, prescribed_velocity,
              fixed_nodes, applied_force, has_applied_force, reaction_previous,
              node_elem_ptr, node_elem_entry, node_elem_four, node_cie_ptr, node_cie_entry,
-             own_corner, node_cie_pair, node_cie_pair_count, internal_force, contact_force,
+             own_corner, node_cie_pair, internal_force, contact_force,
              element_nodes, shape_gradient, element_area, hourglass_vector,
              element_lame_lambda, element_shear_modulus, hourglass_stiffness,
              bulk_damping_beta,
@@ -429,7 +429,7 @@ def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild, first_is_n
             last = min(first + BLOCK, n_nodes)
             _gathered_forces(first, last, node_elem_ptr, node_elem_entry,
                              flat_node_elem_four, node_cie_ptr, node_cie_entry, own_corner,
-                             flat_node_cie_pair, node_cie_pair_count, element_corners,
+                             flat_node_cie_pair, element_corners,
                              cie_corners, flat_internal_force)
         # 4. Contact forces. Every contact force acts on a contact node (slaves, the ends of
         # active segments, wall contacts), so only those entries are cleared; the others stay

@@ -330,16 +330,15 @@ def test_the_two_slot_incidence_keeps_each_nodes_entries_in_order_or_is_empty():
 
     ptr = np.array([0, 0, 1, 3, 5])
     entry = np.array([7, 9, 4, 12, 2])
-    pair, count = _two_slot_incidence(ptr, entry)
+    pair = _two_slot_incidence(ptr, entry)
     np.testing.assert_array_equal(pair, [[0, 0], [7, 0], [9, 4], [12, 2]])
-    np.testing.assert_array_equal(count, [0, 1, 2, 2])
-    pair, count = _two_slot_incidence(np.array([0, 1, 4]), np.array([3, 5, 6, 8]))
-    assert pair.shape == (0, 2) and count.shape == (0,)
+    pair = _two_slot_incidence(np.array([0, 1, 4]), np.array([3, 5, 6, 8]))
+    assert pair.shape == (0, 2)
     mesh = _breakable_discs(1)
     sim = fc.Simulation(mesh)
     counts = np.diff(sim._node_cie_ptr)
     assert sim._own_corner and set(counts) == {1, 2}  # both kinds of node, as in a disc
-    np.testing.assert_array_equal(sim._node_cie_pair_count, counts)
+    assert sim._node_cie_pair.shape == (mesh.n_nodes, 2)
 
 
 def test_a_replaced_node_array_the_driver_cannot_read_in_place_is_refused():
