@@ -8,10 +8,14 @@ Python:
 
 * ``bulk``: internal forces of the quads (:func:`fdem_core.bulk._quad_forces`);
 * ``cohesive``: CIE forces (:func:`fdem_core.cohesive._cie_forces`, on a copy of the CIE state,
-  so repeating it changes nothing the caller sees). The driver runs each block's CIEs right
-  after its elements (their nodes are then in cache), so this phase is timed as the driver runs
-  it, elements and CIEs block by block, less the ``bulk`` phase;
-* ``gather``: the per-node sum of element and CIE corner forces;
+  so repeating it changes nothing the caller sees);
+* ``gather``: the per-node sum of element and CIE corner forces.
+
+  The driver runs these three in one loop over parts of the mesh: each block's CIEs right
+  after its elements (their nodes are then in cache), each part's gather right after its
+  blocks (their corner forces are then in cache; :func:`fdem_core.solver.gather_parts`). So
+  they are timed as the driver runs them, with the loop run three ways (elements only, with
+  the CIEs, with the CIEs and the gather): ``cohesive`` and ``gather`` are what each adds;
 * ``contact_narrow``: node-to-segment and node-to-wall forces of the current pair list;
 * ``contact_broad``: one rebuild of the Verlet pair list (cell grid);
 * ``integration``: the node moves and the velocity update (without local damping, as in the
@@ -43,72 +47,59 @@ __all__ = ["phase_times"]
 
 
 @njit(parallel=True, cache=True)
-def _bulk_phase(repeats, position, velocity, element_nodes, shape_gradient, element_area,
-                hourglass_vector, lame_lambda, shear_modulus, hourglass_stiffness, beta,
-                element_force, element_stress, element_strain_energy, element_damping_power,
-                element_damping_energy, dt):
-    for _ in range(repeats):
-        n_elements = element_nodes.shape[0]
-        for b in prange((n_elements + BLOCK - 1) // BLOCK):
-            first = b * BLOCK
-            last = min(first + BLOCK, n_elements)
-            _quad_forces(first, last, position, velocity, element_nodes, shape_gradient,
-                         element_area, hourglass_vector, lame_lambda, shear_modulus,
-                         hourglass_stiffness, beta, element_force, element_stress,
-                         element_strain_energy, element_damping_power, element_damping_energy,
-                         dt, False)
-
-
-@njit(parallel=True, cache=True)
-def _bulk_and_cohesive_phase(repeats, step, position, velocity, element_nodes, shape_gradient,
-                             element_area, hourglass_vector, lame_lambda, shear_modulus,
-                             hourglass_stiffness, element_force, element_stress,
-                             element_strain_energy, element_damping_power,
-                             element_damping_energy, dt, cie_block_start,
-                             cie_nodes, cie_weight, kn0, ks0,
-                             tensile_strength, cohesion, tan_phi, g1, g2, mixed_law,
-                             mixed_exponent, friction, beta, release_fraction,
-                             point_initiated, point_damage, point_dm0, point_teff0, point_dmf,
-                             point_dm_max, point_slip, point_traction, point_separation,
-                             point_released, cie_failure_step, cie_failure_mode, cie_released,
-                             cie_fracture_energy, cie_friction_energy, cie_elastic_energy,
-                             cie_damping_power, cie_damping_energy, cie_force):
-    for _ in range(repeats):
-        n_elements = element_nodes.shape[0]
-        for b in prange((n_elements + BLOCK - 1) // BLOCK):
-            first = b * BLOCK
-            last = min(first + BLOCK, n_elements)
-            _quad_forces(first, last, position, velocity, element_nodes, shape_gradient,
-                         element_area, hourglass_vector, lame_lambda, shear_modulus,
-                         hourglass_stiffness, beta, element_force, element_stress,
-                         element_strain_energy, element_damping_power, element_damping_energy,
-                         dt, False)
-            first = cie_block_start[b]
-            last = cie_block_start[b + 1]
-            _cie_forces(first, last, step, position, velocity, cie_nodes, cie_weight, kn0, ks0,
-                        tensile_strength, cohesion, tan_phi, g1, g2, mixed_law, mixed_exponent,
-                        friction, beta, release_fraction,
+def _element_loop_phase(repeats, with_cie, with_gather, step, position, velocity,
+                        element_nodes, shape_gradient, element_area, hourglass_vector,
+                        lame_lambda, shear_modulus, hourglass_stiffness, element_force,
+                        element_stress, element_strain_energy, element_damping_power,
+                        element_damping_energy, dt, cie_block_start, part_block_start,
+                        part_run_ptr, node_runs, cie_nodes, cie_weight, kn0, ks0,
+                        tensile_strength, cohesion, tan_phi, g1, g2, mixed_law,
+                        mixed_exponent, friction, beta, release_fraction,
                         point_initiated, point_damage, point_dm0, point_teff0, point_dmf,
                         point_dm_max, point_slip, point_traction, point_separation,
                         point_released, cie_failure_step, cie_failure_mode, cie_released,
                         cie_fracture_energy, cie_friction_energy, cie_elastic_energy,
-                        cie_damping_power, cie_damping_energy, dt, cie_force, False)
-
-
-@njit(parallel=True, cache=True)
-def _gather_phase(repeats, node_elem_ptr, node_elem_entry, node_elem_four, node_cie_ptr,
-                  node_cie_entry, own_corner, node_cie_pair,
-                  element_corners, cie_corners, internal_force):
-    # (the tables and force arrays as flat views, as the driver passes them)
-    n_nodes = node_elem_ptr.shape[0] - 1
+                        cie_damping_power, cie_damping_energy, cie_force, node_elem_ptr,
+                        node_elem_entry, node_elem_four, node_cie_ptr, node_cie_entry,
+                        own_corner, node_cie_pair, element_corners, cie_corners,
+                        internal_force):
+    # The driver's element loop (step 3 of _advance), part by part: the elements of each
+    # block, then (with_cie) its CIEs, then (with_gather) the gather of the part's nodes and
+    # of the boundary nodes. The tables and force arrays are flat views, as the driver passes.
+    n_elements = element_nodes.shape[0]
+    n_parts = part_block_start.shape[0] - 1
     for _ in range(repeats):
-        for b in prange((n_nodes + BLOCK - 1) // BLOCK):
-            first = b * BLOCK
-            last = min(first + BLOCK, n_nodes)
-            _gathered_forces(first, last, node_elem_ptr, node_elem_entry, node_elem_four,
-                             node_cie_ptr, node_cie_entry, own_corner, node_cie_pair,
-                             element_corners, cie_corners,
-                             internal_force)
+        for part in prange(n_parts):
+            for b in range(part_block_start[part], part_block_start[part + 1]):
+                first = b * BLOCK
+                last = min(first + BLOCK, n_elements)
+                _quad_forces(first, last, position, velocity, element_nodes, shape_gradient,
+                             element_area, hourglass_vector, lame_lambda, shear_modulus,
+                             hourglass_stiffness, beta, element_force, element_stress,
+                             element_strain_energy, element_damping_power,
+                             element_damping_energy, dt, False)
+                if with_cie:
+                    _cie_forces(cie_block_start[b], cie_block_start[b + 1], step, position,
+                                velocity, cie_nodes, cie_weight, kn0, ks0, tensile_strength,
+                                cohesion, tan_phi, g1, g2, mixed_law, mixed_exponent, friction,
+                                beta, release_fraction, point_initiated, point_damage,
+                                point_dm0, point_teff0, point_dmf, point_dm_max, point_slip,
+                                point_traction, point_separation, point_released,
+                                cie_failure_step, cie_failure_mode, cie_released,
+                                cie_fracture_energy, cie_friction_energy, cie_elastic_energy,
+                                cie_damping_power, cie_damping_energy, dt, cie_force, False)
+            if with_gather:
+                for r in range(part_run_ptr[part], part_run_ptr[part + 1]):
+                    _gathered_forces(node_runs[r, 0], node_runs[r, 1], node_elem_ptr,
+                                     node_elem_entry, node_elem_four, node_cie_ptr,
+                                     node_cie_entry, own_corner, node_cie_pair,
+                                     element_corners, cie_corners, internal_force)
+        if with_gather:
+            for r in prange(part_run_ptr[n_parts], part_run_ptr[n_parts + 1]):
+                _gathered_forces(node_runs[r, 0], node_runs[r, 1], node_elem_ptr,
+                                 node_elem_entry, node_elem_four, node_cie_ptr, node_cie_entry,
+                                 own_corner, node_cie_pair, element_corners, cie_corners,
+                                 internal_force)
 
 
 @njit(parallel=True, cache=True)
@@ -206,8 +197,8 @@ def phase_times(sim, repeats: int = 20) -> dict:
     dict
         ``bulk, cohesive, gather, contact_narrow, contact_broad, integration``: (wall, CPU)
         seconds per call on the current Numba thread count (CPU time of all the process's
-        threads); ``cohesive`` is the driver's element-and-CIE loop less ``bulk`` (the least
-        disturbed of 4 alternating rounds of each);
+        threads); ``cohesive`` and ``gather`` are what each adds to the driver's element
+        loop (the least disturbed of 4 alternating rounds of each variant);
         ``pairs``: candidate pairs of the rebuild.
     """
     from .simulation import _MIXED_LAW_CODE
@@ -217,46 +208,41 @@ def phase_times(sim, repeats: int = 20) -> dict:
     E = sim.material.youngs_modulus
     out = {}
     scratch_force = np.zeros_like(sim.element_force)
-    bulk_args = (sim.position, sim.velocity, sim.mesh.element_nodes, sim.shape_gradient,
-                 sim.element_area, sim.hourglass_vector, sim.element_lame_lambda,
-                 sim.element_shear_modulus, sim._element_hourglass_stiffness(), sim.damping_beta,
-                 scratch_force, sim.element_stress.copy(), sim.element_strain_energy.copy(),
-                 sim._element_damping_power.copy(), sim._element_damping_energy.copy(), sim.dt)
     st = copy.deepcopy(sim.cie_state)
-    both_args = (
+    loop_args = (
         sim.step, sim.position, sim.velocity,
         sim.mesh.element_nodes, sim.shape_gradient, sim.element_area, sim.hourglass_vector,
         sim.element_lame_lambda, sim.element_shear_modulus, sim._element_hourglass_stiffness(),
         scratch_force, sim.element_stress.copy(), sim.element_strain_energy.copy(),
         sim._element_damping_power.copy(), sim._element_damping_energy.copy(), sim.dt,
-        sim._cie_block_start, sim.mesh.cie_nodes,
-        sim.cie_weight, sim.kn0, sim.ks0, law.tensile_strength, law.cohesion, tan_phi,
-        law.fracture_energy_mode_1, law.fracture_energy_mode_2,
+        sim._cie_block_start, sim._part_block_start, sim._part_run_ptr, sim._node_runs,
+        sim.mesh.cie_nodes, sim.cie_weight, sim.kn0, sim.ks0, law.tensile_strength,
+        law.cohesion, tan_phi, law.fracture_energy_mode_1, law.fracture_energy_mode_2,
         _MIXED_LAW_CODE[law.mixed_mode_law], law.mixed_mode_exponent, sim.contact.friction,
         sim.damping_beta, law.release_fraction, st.point_initiated, st.point_damage,
         st.point_dm0, st.point_teff0, st.point_dmf, st.point_dm_max, st.point_slip,
         st.point_traction, st.point_separation, st.point_released, st.cie_failure_step,
         st.cie_failure_mode, st.cie_released, st.cie_fracture_energy, st.cie_friction_energy,
         st.cie_elastic_energy, st.cie_damping_power, sim._cie_damping_energy.copy(),
-        st.cie_force)
-    # The CIEs' share is a difference of two timings: they take turns, and the least disturbed
-    # round of each is used, so that other work on the machine does not land in one of them.
+        st.cie_force, sim._node_elem_ptr, sim._node_elem_entry,
+        sim._node_elem_four.reshape(-1), sim._node_cie_ptr, sim._node_cie_entry,
+        sim._own_corner, sim._node_cie_pair.reshape(-1), scratch_force.reshape(-1),
+        st.cie_force.reshape(-1), np.zeros(sim._internal_force.size))
+    # The CIEs' and the gather's shares are differences of timings of the driver's element
+    # loop with and without them: the three variants take turns, and the least disturbed round
+    # of each is used, so that other work on the machine does not land in one of them.
     rounds = 4
-    bulk_runs, both_runs = [], []
+    variants = {"bulk": (False, False), "with_cie": (True, False), "full": (True, True)}
+    runs = {name: [] for name in variants}
     for _ in range(rounds):
-        bulk_runs.append(_timed(_bulk_phase, max(1, repeats // rounds), *bulk_args))
-        both_runs.append(_timed(_bulk_and_cohesive_phase, max(1, repeats // rounds),
-                                *both_args))
-    out["bulk"] = tuple(min(run[k] for run in bulk_runs) for k in range(2))
-    both = tuple(min(run[k] for run in both_runs) for k in range(2))
-    # what the CIEs add to the driver's element loop
-    out["cohesive"] = (both[0] - out["bulk"][0], both[1] - out["bulk"][1])
-    out["gather"] = _timed(_gather_phase, repeats, sim._node_elem_ptr, sim._node_elem_entry,
-                           sim._node_elem_four.reshape(-1), sim._node_cie_ptr,
-                           sim._node_cie_entry, sim._own_corner,
-                           sim._node_cie_pair.reshape(-1),
-                           sim.element_force.reshape(-1), sim.cie_state.cie_force.reshape(-1),
-                           np.zeros(sim._internal_force.size))
+        for name, flags in variants.items():
+            runs[name].append(_timed(_element_loop_phase, max(1, repeats // rounds), *flags,
+                                     *loop_args))
+    best = {name: tuple(min(run[k] for run in runs[name]) for k in range(2)) for name in runs}
+    out["bulk"] = best["bulk"]
+    # what the CIEs, then the gather of the parts and of the boundary nodes, add to the loop
+    out["cohesive"] = tuple(best["with_cie"][k] - best["bulk"][k] for k in range(2))
+    out["gather"] = tuple(best["full"][k] - best["with_cie"][k] for k in range(2))
     capacity = sim._pair_node.shape[0]
     out["contact_narrow"] = _timed(
         _narrow_phase, repeats, sim.dt, sim.position, sim.velocity, sim.mass,

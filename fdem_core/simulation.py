@@ -294,6 +294,12 @@ class Simulation:
         self._node_elem_four = (np.zeros((0, 4), dtype=np.int64) if self._own_corner else
                                 _first_entries(self._node_elem_ptr, self._node_elem_entry, 4))
         self._cie_block_start = _solver.cie_block_ranges(mesh.cie_elements[:, 0], m)
+        # The parts of the driver's element loop, each gathering the nodes it alone touches;
+        # as many parts for each thread the driver may use.
+        self._part_block_start, self._part_run_ptr, self._node_runs = _solver.gather_parts(
+            self._node_elem_ptr, self._node_elem_entry, self._node_cie_ptr,
+            self._node_cie_entry, self._cie_block_start, m,
+            threads=numba.config.NUMBA_NUM_THREADS)
 
         # Contact surfaces: every element edge is a potential segment.
         self.seg_nodes = element_edges(mesh.element_nodes)
@@ -848,6 +854,7 @@ class Simulation:
                 st.cie_released, st.cie_fracture_energy, st.cie_friction_energy,
                 st.cie_elastic_energy, st.cie_damping_power, self._cie_damping_energy,
                 st.cie_force, self._cie_block_start,
+                self._part_block_start, self._part_run_ptr, self._node_runs,
                 self._contact_nodes, self._contact_tributary, self._contact_size,
                 self._contact_body, self._node_glue, self._node_element, self._node_seg_ptr,
                 self._node_seg_ends,

@@ -9,7 +9,8 @@ Central-difference integration with lumped masses. One step ``n`` of :func:`_adv
    their own material) and CIEs, each into its own slot, then gathered per node in a fixed
    order (no scatter-add in parallel loops: bit-identical for any thread count); each block
    of elements is followed by its CIEs (:func:`cie_block_ranges`), whose nodes are then still
-   in cache;
+   in cache, and each part of a few blocks by the gather of the nodes it alone touches, whose
+   corner forces are then still in cache (:func:`gather_parts`);
 4. contact forces (node-to-segment and node-to-wall), scattered serially in pair order;
 5. external work of walls, applied loads and supports (trapezoidal rule);
 6. ``v_{n+1/2} = v_{n-1/2} + dt (f_ext + f_contact - f_int) / m``; supports and servo walls.
@@ -139,6 +140,102 @@ def cie_block_ranges(cie_face_a_element, n_elements, block=BLOCK):
     start = start.astype(np.int64)
     start[-1] = len(face_a)
     return start
+
+
+#: Most element blocks in a part of the driver's element loop (see :func:`gather_parts`): the
+#: corner forces of a part's elements and CIEs (64 B per element and per CIE) stay in the
+#: core's cache until the part gathers them into its nodes.
+PART_BLOCKS = 4
+
+
+def gather_parts(node_elem_ptr, node_elem_entry, node_cie_ptr, node_cie_entry, cie_block_start,
+                 n_elements, threads=1, part_blocks=PART_BLOCKS, block=BLOCK):
+    """Split the driver's element loop into parts that gather their own nodes.
+
+    Each iteration of the driver's parallel element loop is a *part*: a few consecutive blocks
+    of elements, each followed by its CIEs, then the gather of the part's *interior* nodes, the
+    nodes whose elements and CIEs all lie in the part. Their corner forces were written by the
+    part a moment before and are read from the core's cache; gathered in a separate pass over
+    all nodes, they come from main memory in a large model (the element forces alone are 6 MB
+    at 1e5 quads). The other nodes, *boundary* nodes, are gathered once every part is done.
+    Each node is gathered once, in the order of its incidence, so the internal forces are those
+    of a single pass over the nodes, bit for bit, whatever the parts or the thread count.
+
+    Parameters
+    ----------
+    node_elem_ptr, node_elem_entry, node_cie_ptr, node_cie_entry : int64 arrays
+        CSR maps node -> ``4 * item + corner`` of the elements and the CIEs.
+    cie_block_start : (n_blocks + 1,) int64
+        The CIE range of each element block (:func:`cie_block_ranges`).
+    n_elements : int
+        Number of bulk elements.
+    threads : int
+        The part count is made a multiple of this (the most threads the driver may use), so
+        that the threads get the same number of parts, which differ by one block at most.
+    part_blocks : int
+        Most blocks per part.
+    block : int
+        Elements per block (the driver's :data:`BLOCK`).
+
+    Returns
+    -------
+    part_block_start : (n_parts + 1,) int64
+        Part ``p`` holds the element blocks ``part_block_start[p]`` to
+        ``part_block_start[p + 1] - 1``.
+    part_run_ptr : (n_parts + 2,) int64
+        The node runs of part ``p`` are ``node_runs[part_run_ptr[p]:part_run_ptr[p + 1]]``; the
+        last range (``p = n_parts``) holds the boundary nodes.
+    node_runs : (n_runs, 2) int64
+        ``(first, stop)``: the nodes ``first <= i < stop``, in increasing order, at most
+        ``block`` of them. Every node is in exactly one run.
+    """
+    n_nodes = len(node_elem_ptr) - 1
+    n_blocks = -(-int(n_elements) // block)
+    if n_blocks == 0:
+        n_parts = 0
+    else:
+        threads = max(1, int(threads))
+        n_parts = -(-n_blocks // max(1, int(part_blocks)))
+        n_parts = min(n_blocks, -(-n_parts // threads) * threads)
+    part_block_start = np.rint(np.linspace(0, n_blocks, n_parts + 1)).astype(np.int64)
+    block_part = np.repeat(np.arange(n_parts, dtype=np.int64), np.diff(part_block_start))
+    cie_block = np.repeat(np.arange(n_blocks, dtype=np.int64), np.diff(cie_block_start))
+    # The part of every incidence entry, then the lowest and highest part of each node.
+    lowest = np.full(n_nodes, n_parts, dtype=np.int64)
+    highest = np.full(n_nodes, -1, dtype=np.int64)
+    for ptr, entry_part in ((node_elem_ptr, block_part[(node_elem_entry // 4) // block]),
+                            (node_cie_ptr, block_part[cie_block[node_cie_entry // 4]])):
+        count = np.diff(ptr)
+        used = count > 0
+        if used.any():
+            # (the rows are contiguous, so reducing from each used row's start to the next one's
+            # reduces that row alone)
+            starts = ptr[:-1][used]
+            lowest[used] = np.minimum(lowest[used], np.minimum.reduceat(entry_part, starts))
+            highest[used] = np.maximum(highest[used], np.maximum.reduceat(entry_part, starts))
+    # A node without any entry (its internal force is zero) is gathered with the boundary.
+    label = np.where(lowest == highest, lowest, n_parts)
+    nodes = np.argsort(label, kind="stable")  # by part, then node index
+    if n_nodes:
+        node_label = label[nodes]
+        new_run = np.ones(n_nodes, dtype=bool)
+        new_run[1:] = (np.diff(nodes) != 1) | (np.diff(node_label) != 0)
+        first = nodes[new_run]
+        run_label = node_label[new_run]
+        stop = np.append(nodes[np.flatnonzero(new_run)[1:] - 1], nodes[-1]) + 1
+        # runs of at most ``block`` nodes: the boundary pass runs in parallel over runs
+        pieces = -(-(stop - first) // block)
+        piece = np.arange(int(pieces.sum())) - np.repeat(np.cumsum(pieces) - pieces, pieces)
+        run_first = np.repeat(first, pieces) + block * piece
+        node_runs = np.stack([run_first, np.minimum(run_first + block, np.repeat(stop, pieces))],
+                             axis=1).astype(np.int64)
+        run_label = np.repeat(run_label, pieces)
+    else:
+        node_runs = np.zeros((0, 2), dtype=np.int64)
+        run_label = np.zeros(0, dtype=np.int64)
+    part_run_ptr = np.zeros(n_parts + 2, dtype=np.int64)
+    np.cumsum(np.bincount(run_label, minlength=n_parts + 1), out=part_run_ptr[1:])
+    return part_block_start, part_run_ptr, node_runs
 
 
 @njit(cache=True, inline="always")
@@ -293,6 +390,7 @@ def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild, first_is_n
              cie_failure_step, cie_failure_mode, cie_released,
              cie_fracture_energy, cie_friction_energy, cie_elastic_energy, cie_damping_power,
              cie_damping_energy, cie_force, cie_block_start,
+             part_block_start, part_run_ptr, node_runs,
              contact_nodes, contact_tributary, contact_size, contact_body, node_origin,
              node_element, node_seg_ptr, node_seg_ends,
              edge_cie, cie_elements,
@@ -331,6 +429,7 @@ def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild, first_is_n
     n_elements = element_nodes.shape[0]
     n_contact = contact_nodes.shape[0]
     n_walls = wall_point.shape[0]
+    n_parts = part_block_start.shape[0] - 1
     # The node-block kernels' flat views, made once per call (see _gathered_forces).
     flat_velocity = velocity.reshape(-1)
     flat_velocity_previous = velocity_previous.reshape(-1)
@@ -400,37 +499,44 @@ def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild, first_is_n
             for i in range(n_contact):
                 build_position[i, 0] = position[contact_nodes[i], 0]
                 build_position[i, 1] = position[contact_nodes[i], 1]
-        # 3. Internal forces.
+        # 3. Internal forces: per part (gather_parts), its element blocks, each followed by
+        # its CIEs, then the gather of the part's interior nodes while their corner forces
+        # are in cache; then the boundary nodes.
         n_changed = 0
         record = k == n_steps - 1
-        for b in prange((n_elements + BLOCK - 1) // BLOCK):
-            first = b * BLOCK
-            last = min(first + BLOCK, n_elements)
-            _quad_forces(first, last, position, velocity, element_nodes, shape_gradient,
-                         element_area, hourglass_vector, element_lame_lambda,
-                         element_shear_modulus, hourglass_stiffness, bulk_damping_beta,
-                         element_force, element_stress, element_strain_energy,
-                         element_damping_power, element_damping_energy, dt, record)
-            cie_first = cie_block_start[b]
-            cie_last = cie_block_start[b + 1]
+        for part in prange(n_parts):
             # (counts the CIEs that failed or were released in this step: they change the
             # contact surfaces)
-            n_changed += _cie_forces(
-                cie_first, cie_last, step, position, velocity, cie_nodes, cie_weight, kn0, ks0,
-                tensile_strength, cohesion, tan_friction_angle, fracture_energy_1,
-                fracture_energy_2, mixed_law, mixed_exponent, cie_friction, cie_damping_beta,
-                release_fraction, point_initiated, point_damage, point_dm0, point_teff0,
-                point_dmf, point_dm_max, point_slip, point_traction, point_separation,
-                point_released, cie_failure_step, cie_failure_mode, cie_released,
-                cie_fracture_energy, cie_friction_energy, cie_elastic_energy, cie_damping_power,
-                cie_damping_energy, dt, cie_force, record)
-        for b in prange((n_nodes + BLOCK - 1) // BLOCK):
-            first = b * BLOCK
-            last = min(first + BLOCK, n_nodes)
-            _gathered_forces(first, last, node_elem_ptr, node_elem_entry,
+            changed = 0
+            for b in range(part_block_start[part], part_block_start[part + 1]):
+                first = b * BLOCK
+                last = min(first + BLOCK, n_elements)
+                _quad_forces(first, last, position, velocity, element_nodes, shape_gradient,
+                             element_area, hourglass_vector, element_lame_lambda,
+                             element_shear_modulus, hourglass_stiffness, bulk_damping_beta,
+                             element_force, element_stress, element_strain_energy,
+                             element_damping_power, element_damping_energy, dt, record)
+                changed += _cie_forces(
+                    cie_block_start[b], cie_block_start[b + 1], step, position, velocity,
+                    cie_nodes, cie_weight, kn0, ks0, tensile_strength, cohesion,
+                    tan_friction_angle, fracture_energy_1, fracture_energy_2, mixed_law,
+                    mixed_exponent, cie_friction, cie_damping_beta, release_fraction,
+                    point_initiated, point_damage, point_dm0, point_teff0, point_dmf,
+                    point_dm_max, point_slip, point_traction, point_separation, point_released,
+                    cie_failure_step, cie_failure_mode, cie_released, cie_fracture_energy,
+                    cie_friction_energy, cie_elastic_energy, cie_damping_power,
+                    cie_damping_energy, dt, cie_force, record)
+            for r in range(part_run_ptr[part], part_run_ptr[part + 1]):
+                _gathered_forces(node_runs[r, 0], node_runs[r, 1], node_elem_ptr,
+                                 node_elem_entry, flat_node_elem_four, node_cie_ptr,
+                                 node_cie_entry, own_corner, flat_node_cie_pair,
+                                 element_corners, cie_corners, flat_internal_force)
+            n_changed += changed
+        for r in prange(part_run_ptr[n_parts], part_run_ptr[n_parts + 1]):
+            _gathered_forces(node_runs[r, 0], node_runs[r, 1], node_elem_ptr, node_elem_entry,
                              flat_node_elem_four, node_cie_ptr, node_cie_entry, own_corner,
-                             flat_node_cie_pair, element_corners,
-                             cie_corners, flat_internal_force)
+                             flat_node_cie_pair, element_corners, cie_corners,
+                             flat_internal_force)
         # 4. Contact forces. Every contact force acts on a contact node (slaves, the ends of
         # active segments, wall contacts), so only those entries are cleared; the others stay
         # zero (Simulation._refresh_contact_surfaces zeroes the nodes it takes off the list).

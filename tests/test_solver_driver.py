@@ -8,7 +8,7 @@ import pytest
 import fdem_core as fc
 from fdem_core.bulk import assemble_nodal
 from fdem_core.simulation import _first_entries
-from fdem_core.solver import BLOCK, cie_block_ranges
+from fdem_core.solver import BLOCK, cie_block_ranges, gather_parts
 
 
 def _approaching_discs(offset: float = 0.0102):
@@ -153,6 +153,104 @@ def test_each_element_block_takes_the_cies_whose_face_a_it_holds():
     start = cie_block_ranges(shuffled, mesh.n_elements)
     assert start[0] == 0 and start[-1] == mesh.n_cie
     assert np.diff(start).max() - np.diff(start).min() <= 1
+
+
+def _parts_of(sim, threads, part_blocks):
+    return gather_parts(sim._node_elem_ptr, sim._node_elem_entry, sim._node_cie_ptr,
+                        sim._node_cie_entry, sim._cie_block_start, sim.mesh.n_elements,
+                        threads=threads, part_blocks=part_blocks)
+
+
+def _unbreakable_discs(n_discs: int):
+    nodes, quads = fc.mesh_disc(0.02, 0.02 / 16)
+    return fc.combine_meshes([(nodes + [0.025 * k, 0.0], quads) for k in range(n_discs)])
+
+
+@pytest.mark.parametrize("breakable", [True, False])
+@pytest.mark.parametrize(("threads", "part_blocks"), [(1, 1), (2, 1), (3, 2), (1, 4), (4, 100)])
+def test_the_parts_gather_every_node_once_and_only_the_nodes_they_alone_touch(
+        breakable, threads, part_blocks):
+    mesh = _breakable_discs(8) if breakable else _unbreakable_discs(8)
+    sim = fc.Simulation(mesh)
+    part_block_start, part_run_ptr, runs = _parts_of(sim, threads, part_blocks)
+    n_blocks = -(-mesh.n_elements // BLOCK)
+    n_parts = len(part_block_start) - 1
+    assert n_blocks >= 6
+    # the parts cover the blocks in order, as evenly as they can, as many for each thread
+    assert part_block_start[0] == 0 and part_block_start[-1] == n_blocks
+    sizes = np.diff(part_block_start)
+    assert sizes.min() >= 1 and sizes.max() <= part_blocks and sizes.max() - sizes.min() <= 1
+    assert n_parts % threads == 0 or n_parts == n_blocks
+    # every node in exactly one run; runs of consecutive nodes, at most a block of them
+    assert len(part_run_ptr) == n_parts + 2 and part_run_ptr[-1] == len(runs)
+    assert np.all(runs[:, 1] > runs[:, 0]) and np.all(runs[:, 1] - runs[:, 0] <= BLOCK)
+    covered = np.concatenate([np.arange(a, b) for a, b in runs])
+    np.testing.assert_array_equal(np.sort(covered), np.arange(mesh.n_nodes))
+    # a part's nodes have all their element and CIE entries in the part's blocks; every
+    # boundary node has entries in two parts
+    block_of_cie = np.repeat(np.arange(n_blocks), np.diff(sim._cie_block_start))
+    boundary = 0
+    for part in range(n_parts + 1):
+        for a, b in runs[part_run_ptr[part]:part_run_ptr[part + 1]]:
+            for i in range(a, b):
+                elems = sim._node_elem_entry[sim._node_elem_ptr[i]:sim._node_elem_ptr[i + 1]] // 4
+                cies = sim._node_cie_entry[sim._node_cie_ptr[i]:sim._node_cie_ptr[i + 1]] // 4
+                blocks = np.concatenate([elems // BLOCK, block_of_cie[cies]])
+                in_part = ((blocks >= part_block_start[min(part, n_parts - 1)])
+                           & (blocks < part_block_start[min(part, n_parts - 1) + 1]))
+                if part < n_parts:
+                    assert len(blocks) and in_part.all()
+                else:
+                    boundary += 1
+                    owners = np.searchsorted(part_block_start, blocks, side="right")
+                    assert len(np.unique(owners)) > 1
+    if n_parts > 1:
+        assert 0 < boundary < mesh.n_nodes
+    else:
+        assert boundary == 0
+
+
+def test_the_parts_of_an_empty_mesh_and_of_one_part():
+    start, ptr, runs = gather_parts(np.zeros(1, dtype=np.int64), np.zeros(0, dtype=np.int64),
+                                    np.zeros(1, dtype=np.int64), np.zeros(0, dtype=np.int64),
+                                    np.zeros(1, dtype=np.int64), 0, threads=2)
+    np.testing.assert_array_equal(start, [0])
+    np.testing.assert_array_equal(ptr, [0, 0])
+    assert runs.shape == (0, 2)
+    # one quad and a node no element holds: the node is gathered with the boundary
+    start, ptr, runs = gather_parts(np.array([0, 1, 2, 3, 4, 4]), np.array([0, 1, 2, 3]),
+                                    np.zeros(6, dtype=np.int64), np.zeros(0, dtype=np.int64),
+                                    np.array([0, 0]), 1, threads=2)
+    np.testing.assert_array_equal(start, [0, 1])
+    np.testing.assert_array_equal(ptr, [0, 1, 2])
+    np.testing.assert_array_equal(runs, [[0, 4], [4, 5]])
+
+
+@pytest.mark.parametrize("part_blocks", [1, 2, 1000])
+def test_the_gather_by_parts_sums_as_the_serial_assembly(part_blocks):
+    """Shared nodes inside parts and on their boundaries: each is summed once, in element
+    order, bit for bit, however the loop is cut into parts."""
+    sim = fc.Simulation(_unbreakable_discs(8))
+    sim._part_block_start, sim._part_run_ptr, sim._node_runs = _parts_of(sim, 1, part_blocks)
+    assert (len(sim._part_block_start) - 1 > 1) == (part_blocks < 1000)
+    _assert_the_gather_sums_as_the_serial_assembly(sim, seed=21, steps=40)
+
+
+def test_a_breakable_run_is_the_same_whatever_the_parts():
+    mesh = _breakable_discs(8)
+    runs = []
+    for part_blocks in (1, 3, 1000):
+        sim = fc.Simulation(mesh)
+        assert sim._own_corner
+        sim._part_block_start, sim._part_run_ptr, sim._node_runs = _parts_of(sim, 1,
+                                                                             part_blocks)
+        sim.velocity[:] = 0.05 * np.random.default_rng(4).standard_normal(sim.velocity.shape)
+        sim.run(200)
+        runs.append(sim)
+    assert np.abs(runs[0]._internal_force).max() > 0.0
+    for other in runs[1:]:
+        np.testing.assert_array_equal(runs[0].position, other.position)
+        np.testing.assert_array_equal(runs[0]._internal_force, other._internal_force)
 
 
 def test_the_cie_order_does_not_change_what_each_cie_sees():
