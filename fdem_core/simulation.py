@@ -322,6 +322,7 @@ class Simulation:
         self.min_pairs_capacity = 1024
         self._pair_count = np.array([-1], dtype=np.int64)
         self._contact_nodes = np.zeros(0, dtype=np.int64)
+        self._contact_block_start = _solver.contact_block_ranges(self._contact_nodes, n)
 
         # Walls (half-planes), grown by add_wall.
         self.wall_point = np.zeros((0, 2))
@@ -419,6 +420,7 @@ class Simulation:
         self.node_tributary = segment_tributary_lengths(self.mesh.reference_position,
                                                         self.seg_nodes, self.seg_active, n)
         self._contact_nodes = np.flatnonzero(self.node_tributary > 0).astype(np.int64)
+        self._contact_block_start = _solver.contact_block_ranges(self._contact_nodes, n)
         # The driver clears the contact forces of contact nodes only (no other node gets any).
         self._contact_force[self.node_tributary <= 0] = 0.0
         k = len(self._contact_nodes)
@@ -855,9 +857,9 @@ class Simulation:
                 st.cie_elastic_energy, st.cie_damping_power, self._cie_damping_energy,
                 st.cie_force, self._cie_block_start,
                 self._part_block_start, self._part_run_ptr, self._node_runs,
-                self._contact_nodes, self._contact_tributary, self._contact_size,
-                self._contact_body, self._node_glue, self._node_element, self._node_seg_ptr,
-                self._node_seg_ends,
+                self._contact_nodes, self._contact_block_start, self._contact_tributary,
+                self._contact_size, self._contact_body, self._node_glue, self._node_element,
+                self._node_seg_ptr, self._node_seg_ends,
                 self._edge_cie,
                 self.mesh.cie_elements, self.seg_nodes, self.seg_element, self.seg_body,
                 self.seg_size, self._seg_fan_ptr, self._seg_fan, self.active_segments,

@@ -4,7 +4,8 @@ Central-difference integration with lumped masses. One step ``n`` of :func:`_adv
 
 1. move the walls and the nodes: ``x_n = x_{n-1} + dt v_{n-1/2}`` (skipped on the very first
    evaluation of a run, which computes the forces at the initial configuration);
-2. refresh the Verlet contact list when a contact node moved more than half the margin;
+2. refresh the Verlet contact list when a contact node moved more than half the margin
+   (checked by each block of nodes as it moves them, :func:`contact_block_ranges`);
 3. internal forces at ``x_n``: bulk quads (each with its own Lamé constants, so bodies can have
    their own material) and CIEs, each into its own slot, then gathered per node in a fixed
    order (no scatter-add in parallel loops: bit-identical for any thread count); each block
@@ -142,6 +143,39 @@ def cie_block_ranges(cie_face_a_element, n_elements, block=BLOCK):
     return start
 
 
+def contact_block_ranges(contact_nodes, n_nodes, block=BLOCK):
+    """The contact nodes of each block of ``block`` nodes, as contact-node index ranges.
+
+    The driver's node loops run by blocks of nodes (the moves, the velocity update); with these
+    ranges each block also does the work of its own contact nodes (the Verlet check, keeping
+    their previous velocities), on node rows it has just read, instead of a separate pass that
+    reads the contact nodes' rows again, scattered over the node arrays.
+
+    Parameters
+    ----------
+    contact_nodes : (n_contact,) int64
+        The contact nodes, strictly increasing.
+    n_nodes : int
+        Number of nodes.
+    block : int
+        Nodes per block (the driver's :data:`BLOCK`).
+
+    Returns
+    -------
+    (n_node_blocks + 1,) int64
+        ``start``: the contact nodes of node block ``b`` are
+        ``contact_nodes[start[b]:start[b + 1]]``.
+    """
+    contact_nodes = np.asarray(contact_nodes, dtype=np.int64)
+    if np.any(np.diff(contact_nodes) <= 0):
+        raise ValueError("contact_nodes must be strictly increasing")
+    if len(contact_nodes) and not 0 <= contact_nodes[0] <= contact_nodes[-1] < n_nodes:
+        raise ValueError(f"contact_nodes must lie in 0..{n_nodes - 1}")
+    n_blocks = -(-int(n_nodes) // block)
+    bounds = np.minimum(np.arange(n_blocks + 1, dtype=np.int64) * block, n_nodes)
+    return np.searchsorted(contact_nodes, bounds).astype(np.int64)
+
+
 #: Most element blocks in a part of the driver's element loop (see :func:`gather_parts`): the
 #: corner forces of a part's elements and CIEs (64 B per element and per CIE) stay in the
 #: core's cache until the part gathers them into its nodes.
@@ -186,8 +220,8 @@ def gather_parts(node_elem_ptr, node_elem_entry, node_cie_ptr, node_cie_entry, c
         The node runs of part ``p`` are ``node_runs[part_run_ptr[p]:part_run_ptr[p + 1]]``; the
         last range (``p = n_parts``) holds the boundary nodes.
     node_runs : (n_runs, 2) int64
-        ``(first, stop)``: the nodes ``first <= i < stop``, in increasing order, at most
-        ``block`` of them. Every node is in exactly one run.
+        ``(first, stop)``: the nodes ``first <= i < stop``, in increasing order. Every node is
+        in exactly one run.
     """
     n_nodes = len(node_elem_ptr) - 1
     n_blocks = -(-int(n_elements) // block)
@@ -223,13 +257,7 @@ def gather_parts(node_elem_ptr, node_elem_entry, node_cie_ptr, node_cie_entry, c
         first = nodes[new_run]
         run_label = node_label[new_run]
         stop = np.append(nodes[np.flatnonzero(new_run)[1:] - 1], nodes[-1]) + 1
-        # runs of at most ``block`` nodes: the boundary pass runs in parallel over runs
-        pieces = -(-(stop - first) // block)
-        piece = np.arange(int(pieces.sum())) - np.repeat(np.cumsum(pieces) - pieces, pieces)
-        run_first = np.repeat(first, pieces) + block * piece
-        node_runs = np.stack([run_first, np.minimum(run_first + block, np.repeat(stop, pieces))],
-                             axis=1).astype(np.int64)
-        run_label = np.repeat(run_label, pieces)
+        node_runs = np.stack([first, stop], axis=1).astype(np.int64)
     else:
         node_runs = np.zeros((0, 2), dtype=np.int64)
         run_label = np.zeros(0, dtype=np.int64)
@@ -391,7 +419,8 @@ def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild, first_is_n
              cie_fracture_energy, cie_friction_energy, cie_elastic_energy, cie_damping_power,
              cie_damping_energy, cie_force, cie_block_start,
              part_block_start, part_run_ptr, node_runs,
-             contact_nodes, contact_tributary, contact_size, contact_body, node_origin,
+             contact_nodes, contact_block_start, contact_tributary, contact_size,
+             contact_body, node_origin,
              node_element, node_seg_ptr, node_seg_ends,
              edge_cie, cie_elements,
              seg_nodes, seg_element, seg_body, seg_size, seg_fan_ptr, seg_fan,
@@ -440,30 +469,41 @@ def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild, first_is_n
     cie_corners = cie_force.reshape(-1)
     flat_node_cie_pair = node_cie_pair.reshape(-1)
     flat_node_elem_four = node_elem_four.reshape(-1)
+    n_node_blocks = (n_nodes + BLOCK - 1) // BLOCK
+    # Whether the previous step may have left contact forces to clear (unknown at the start).
+    had_contact = True
     for k in range(n_steps):
         step = step_start + k
-        # 1. Move walls and nodes.
-        if not (k == 0 and skip_first_move):
+        # 1. Move walls and nodes, and 2. is the Verlet list still valid? One pass by node
+        # blocks: each block moves its nodes, then checks its contact nodes, whose positions it
+        # has just written (contact_block_ranges).
+        move = not (k == 0 and skip_first_move)
+        if move:
             for w in range(n_walls):
                 for d in range(2):
                     wall_displacement_step[w, d] = dt * wall_velocity[w, d]
                     wall_point[w, d] += wall_displacement_step[w, d]
-            for i in prange(n_nodes):
-                position[i, 0] += dt * velocity[i, 0]
-                position[i, 1] += dt * velocity[i, 1]
-        # 2. Verlet list still valid?
         rebuild = force_rebuild and k == 0
-        if not rebuild:
+        check = not rebuild and n_contact > 0
+        if move or check:
             # An integer count (a reduction Numba parallelises, exact whatever the threads).
             moved = 0
             limit2 = 0.25 * verlet_margin * verlet_margin
-            for i in prange(n_contact):
-                node = contact_nodes[i]
-                dx = position[node, 0] - build_position[i, 0]
-                dy = position[node, 1] - build_position[i, 1]
-                if dx * dx + dy * dy > limit2:
-                    moved += 1
-            rebuild = moved > 0
+            for b in prange(n_node_blocks):
+                if move:
+                    for i in range(b * BLOCK, min(b * BLOCK + BLOCK, n_nodes)):
+                        position[i, 0] += dt * velocity[i, 0]
+                        position[i, 1] += dt * velocity[i, 1]
+                block_moved = 0
+                if check:
+                    for j in range(contact_block_start[b], contact_block_start[b + 1]):
+                        node = contact_nodes[j]
+                        dx = position[node, 0] - build_position[j, 0]
+                        dy = position[node, 1] - build_position[j, 1]
+                        if dx * dx + dy * dy > limit2:
+                            block_moved += 1
+                moved += block_moved
+            rebuild = rebuild or moved > 0
         if rebuild and n_contact > 0:
             # A blown-up state would send the cell binning out of bounds: stop here instead.
             for i in range(n_contact):
@@ -532,6 +572,9 @@ def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild, first_is_n
                                  node_cie_entry, own_corner, flat_node_cie_pair,
                                  element_corners, cie_corners, flat_internal_force)
             n_changed += changed
+        # The boundary nodes (about 1 % of the nodes, in runs of one or two; in parallel even
+        # so: their corner forces come from other cores' parts, a cache miss each, and a
+        # serial pass cost 1.08x on the step at 1e5 quads on 2 threads).
         for r in prange(part_run_ptr[n_parts], part_run_ptr[n_parts + 1]):
             _gathered_forces(node_runs[r, 0], node_runs[r, 1], node_elem_ptr, node_elem_entry,
                              flat_node_elem_four, node_cie_ptr, node_cie_entry, own_corner,
@@ -541,9 +584,11 @@ def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild, first_is_n
         # active segments, wall contacts), so only those entries are cleared; the others stay
         # zero (Simulation._refresh_contact_surfaces zeroes the nodes it takes off the list).
         # Without a candidate pair or a wall (a mesh without contact) the kernels have nothing
-        # to compute, and only the forces of an earlier step are cleared.
+        # to compute, and only the forces of an earlier step are cleared, if it had any.
         any_contact = pair_count[0] > 0 or n_walls > 0
-        for b in prange((n_contact + BLOCK - 1) // BLOCK):
+        # (a count computed apart: with the condition inside prange(), Numba runs it serially)
+        n_contact_blocks = (n_contact + BLOCK - 1) // BLOCK if any_contact or had_contact else 0
+        for b in prange(n_contact_blocks):
             first = b * BLOCK
             last = min(first + BLOCK, n_contact)
             for i in range(first, last):
@@ -614,6 +659,7 @@ def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild, first_is_n
                 for w in range(n_walls):
                     for d in range(2):
                         wall_force[w, d] -= wall_node_force[i, w, d]
+        had_contact = any_contact
         # 5. External work (trapezoidal in time): walls push with -wall_force.
         if k > 0 or first_is_new:
             for w in range(n_walls):
@@ -633,8 +679,10 @@ def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild, first_is_n
         # unbalanced force of the biaxial protocol; a run's last driver call records). In the
         # other steps only the contact nodes (dashpot works, if there is a contact) and the
         # supports (reactions) read it, and the other nodes' 16 bytes per step are not written.
+        # (Without local damping, the velocity update keeps the contact nodes' by node blocks.)
+        keep_contact_previous = any_contact and not record
         if not record:
-            if any_contact:
+            if keep_contact_previous and local_damping > 0.0:
                 for j in prange(n_contact):
                     node = contact_nodes[j]
                     velocity_previous[node, 0] = velocity[node, 0]
@@ -674,9 +722,14 @@ def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild, first_is_n
         else:
             # Without local damping every free dof gets the same update, and the supported
             # ones are set to their prescribed speed below.
-            for b in prange((n_nodes + BLOCK - 1) // BLOCK):
+            for b in prange(n_node_blocks):
                 first = b * BLOCK
                 last = min(first + BLOCK, n_nodes)
+                if keep_contact_previous:
+                    for j in range(contact_block_start[b], contact_block_start[b + 1]):
+                        node = contact_nodes[j]
+                        velocity_previous[node, 0] = velocity[node, 0]
+                        velocity_previous[node, 1] = velocity[node, 1]
                 _undamped_velocity_update(first, last, dt, flat_velocity,
                                           flat_velocity_previous, mass, flat_applied_force,
                                           has_applied_force, flat_contact_force,

@@ -8,7 +8,7 @@ import pytest
 import fdem_core as fc
 from fdem_core.bulk import assemble_nodal
 from fdem_core.simulation import _first_entries
-from fdem_core.solver import BLOCK, cie_block_ranges, gather_parts
+from fdem_core.solver import BLOCK, cie_block_ranges, contact_block_ranges, gather_parts
 
 
 def _approaching_discs(offset: float = 0.0102):
@@ -44,6 +44,35 @@ def test_growing_the_pair_list_mid_run_changes_nothing():
     assert grown.step == reference.step == 4000
     assert np.array_equal(grown.position, reference.position)
     assert np.array_equal(grown.velocity, reference.velocity)
+
+
+def test_a_contact_that_ends_inside_a_call_leaves_no_force_behind():
+    """The driver clears the contact forces only after a step that had a contact: the discs
+    touch and part inside one call, and end with no candidate pair and no contact force, as a
+    run of many calls (each clearing them at its start) does, bit for bit."""
+    one_call = _approaching_discs()
+    one_call.run(4000)
+    many_calls = _approaching_discs()
+    for _ in range(40):
+        many_calls.run(100)
+    assert one_call._pair_count[0] == 0  # parted beyond the Verlet margin
+    assert np.abs(one_call._node_contact_dissipation).max() > 0  # they did touch
+    np.testing.assert_array_equal(one_call._contact_force, 0.0)
+    np.testing.assert_array_equal(one_call.position, many_calls.position)
+    np.testing.assert_array_equal(one_call.velocity, many_calls.velocity)
+
+
+def test_each_node_block_takes_its_own_contact_nodes():
+    nodes = np.array([3, 5, 255, 256, 700, 1023, 1024])
+    start = contact_block_ranges(nodes, 1100)
+    np.testing.assert_array_equal(start, [0, 3, 4, 5, 6, 7])
+    for b in range(len(start) - 1):
+        assert np.all(nodes[start[b]:start[b + 1]] // BLOCK == b)
+    np.testing.assert_array_equal(contact_block_ranges(np.zeros(0, dtype=np.int64), 0), [0])
+    with pytest.raises(ValueError, match="strictly increasing"):
+        contact_block_ranges(np.array([4, 3]), 10)
+    with pytest.raises(ValueError, match="must lie in"):
+        contact_block_ranges(np.array([4, 10]), 10)
 
 
 def _crushed_disc(steps=6000, then=0, chunk=1):
@@ -181,9 +210,9 @@ def test_the_parts_gather_every_node_once_and_only_the_nodes_they_alone_touch(
     sizes = np.diff(part_block_start)
     assert sizes.min() >= 1 and sizes.max() <= part_blocks and sizes.max() - sizes.min() <= 1
     assert n_parts % threads == 0 or n_parts == n_blocks
-    # every node in exactly one run; runs of consecutive nodes, at most a block of them
+    # every node in exactly one run of consecutive nodes
     assert len(part_run_ptr) == n_parts + 2 and part_run_ptr[-1] == len(runs)
-    assert np.all(runs[:, 1] > runs[:, 0]) and np.all(runs[:, 1] - runs[:, 0] <= BLOCK)
+    assert np.all(runs[:, 1] > runs[:, 0])
     covered = np.concatenate([np.arange(a, b) for a, b in runs])
     np.testing.assert_array_equal(np.sort(covered), np.arange(mesh.n_nodes))
     # a part's nodes have all their element and CIE entries in the part's blocks; every
