@@ -40,8 +40,8 @@ from .parameters import CohesiveParameters, Material
 from .simulation import Simulation
 
 __all__ = ["CASES", "DEFAULT_SIZES", "benchmark_breakable_packing", "build_case", "cpu_model",
-           "disc_packing", "machine", "model_bytes", "run_benchmark", "time_case",
-           "write_report"]
+           "disc_packing", "machine", "model_bytes", "run_benchmark", "scaling_comparison",
+           "time_case", "write_report"]
 
 CASES = ("unbreakable", "breakable", "biaxial")
 #: About 1e3, 1e4 and 1e5 quads (the packings round to a square number of discs).
@@ -347,6 +347,91 @@ def time_case(case: str, n_quads: int, threads=(1, 2), element_steps=DEFAULT_ELE
     return result
 
 
+#: Seconds of each chunk of the size comparison (:func:`scaling_comparison`).
+SCALING_CHUNK_SECONDS = 0.5
+#: Turns of each size in the size comparison.
+SCALING_ROUNDS = 6
+
+
+def scaling_comparison(case: str, small: int, large: int, threads=(1, 2),
+                       chunk_seconds: float = SCALING_CHUNK_SECONDS,
+                       rounds: int = SCALING_ROUNDS) -> dict:
+    """Throughput of one case at two sizes, the sizes taking turns: is the cost per step linear?
+
+    Timed minutes apart (as the throughput table is, size after size), two sizes see different
+    loads of a shared machine, whose speed changes by tens of per cent over minutes, and their
+    ratio says more about the load than about the code. Here both models are built and warmed
+    up as in :func:`time_case`, then for each thread count they run by turns, ``rounds``
+    chunks each (the smaller first in every other round), under the same load. A chunk is
+    about ``chunk_seconds`` long at either size (its steps are set from a probe), so what each
+    ``run()`` call costs besides its steps (its last, recording step, the Python call) weighs
+    the same at both sizes.
+
+    Parameters
+    ----------
+    case : str
+        One of :data:`CASES`.
+    small, large : int
+        Approximate numbers of quads of the two models.
+    threads : sequence of int
+        Numba thread counts (capped at ``NUMBA_NUM_THREADS``).
+    chunk_seconds : float
+        Wall seconds per chunk (at least 2 steps).
+    rounds : int
+        Chunks of each size per thread count.
+
+    Returns
+    -------
+    dict
+        ``case``, ``n_quads`` (small, large), ``by_threads``: per thread count ``threads``,
+        ``steps_per_chunk`` and ``element_steps_per_second`` (small, large; over all their
+        chunks), ``ratio`` (large over small) and ``pair_ratios`` (the same per round).
+    """
+    import numba
+
+    if rounds < 1 or chunk_seconds <= 0.0:
+        raise ValueError(f"rounds must be >= 1 and chunk_seconds > 0, got {rounds} and "
+                         f"{chunk_seconds}")
+    sims = []
+    for size in (small, large):
+        sim, _ = build_case(case, size)
+        sim.run(_BIAXIAL_WARMUP if case == "biaxial" else _FREE_WARMUP)
+        sims.append(sim)
+    saved = numba.get_num_threads()
+    out = {"case": case, "n_quads": [sim.mesh.n_elements for sim in sims],
+           "chunk_seconds": chunk_seconds, "rounds": rounds, "by_threads": []}
+    try:
+        for count in threads:
+            count = max(1, min(int(count), numba.config.NUMBA_NUM_THREADS))
+            numba.set_num_threads(count)
+            runs = [copy.deepcopy(sim) for sim in sims]
+            steps = []
+            for run_sim in runs:
+                # a probe of at least a tenth of a chunk (its steps are warm-up too)
+                probe = 3
+                wall, _ = _timed_run(run_sim, probe)
+                while wall < 0.1 * chunk_seconds and probe < 100_000:
+                    probe *= 4
+                    wall, _ = _timed_run(run_sim, probe)
+                steps.append(max(2, int(round(chunk_seconds * probe / max(wall, 1e-9)))))
+            seconds = [[], []]
+            for r in range(rounds):
+                for j in ((0, 1) if r % 2 == 0 else (1, 0)):
+                    seconds[j].append(_timed_run(runs[j], steps[j])[0])
+            rates = [sim.mesh.n_elements * n * rounds / sum(t)
+                     for sim, n, t in zip(runs, steps, seconds, strict=True)]
+            pair_ratios = [(sims[1].mesh.n_elements * steps[1] / t_large)
+                           / (sims[0].mesh.n_elements * steps[0] / t_small)
+                           for t_small, t_large in zip(*seconds, strict=True)]
+            out["by_threads"].append({"threads": count, "steps_per_chunk": steps,
+                                      "element_steps_per_second": rates,
+                                      "ratio": rates[1] / rates[0],
+                                      "pair_ratios": pair_ratios})
+    finally:
+        numba.set_num_threads(saved)
+    return out
+
+
 def _cache_files(folder: str) -> int:
     # Numba keeps one sub-folder per source folder under its cache directory.
     return sum(name.endswith(".nbi") for _, _, names in os.walk(folder) for name in names)
@@ -615,6 +700,20 @@ def run_benchmark(sizes=DEFAULT_SIZES, cases=CASES, threads=(1, 2),
                     f"{res['bytes_per_element']:.0f} bytes per bulk element "
                     f"({res['bytes'] / 2**20:.1f} MiB), set-up {res['setup_seconds']:.1f} s, "
                     f"runs bit-identical across thread counts: {res['bit_identical']}")
+    results["scaling"] = []
+    ordered = sorted(sizes)
+    if len(ordered) >= 2 and ordered[-1] >= 5 * ordered[-2]:
+        for case in cases:
+            res = scaling_comparison(case, ordered[-2], ordered[-1], threads=threads)
+            results["scaling"].append(res)
+            for entry in res["by_threads"]:
+                small_rate, large_rate = entry["element_steps_per_second"]
+                printer(f"scaling {case}: {res['n_quads'][0]} and {res['n_quads'][1]} quads "
+                        f"taking turns, {entry['threads']} thread(s), {res['rounds']} chunks "
+                        f"of about {res['chunk_seconds']:g} s each ({entry['steps_per_chunk'][0]}"
+                        f" and {entry['steps_per_chunk'][1]} steps): {small_rate:.3e} and "
+                        f"{large_rate:.3e} bulk element-steps/s, change "
+                        f"{entry['ratio'] - 1.0:+.0%} (per round {_spread(entry['pair_ratios'])})")
     if akantu:
         from .bench_akantu import akantu_available
 
@@ -718,29 +817,30 @@ def evaluate_targets(results) -> list[dict]:
     add(">= 5e6 bulk element-steps/s, full breakable biaxial step, 2 threads (stretch 1e7)",
         "not measured" if rate is None else f"{rate:.3e} at {largest} quads "
         f"({rate / 5e6:.0%} of the target)", None if rate is None else rate >= 5e6)
-    # Linear cost: the two largest sizes when they are about 1e4 and 1e5 quads.
-    if len(sizes) >= 2 and sizes[-1] >= 5 * sizes[-2]:
-        big, small = sizes[-1], sizes[-2]
+    # Linear cost: the two largest sizes when they are about 1e4 and 1e5 quads, judged on the
+    # runs in which the sizes took turns (scaling_comparison); the throughput table's runs,
+    # minutes apart, are shown beside them.
+    scaling = results.get("scaling") or []
+    if scaling:
+        small, big = scaling[0]["n_quads"]
         parts = []
         ok = True
+        for entry in scaling:
+            for run in entry["by_threads"]:
+                change = run["ratio"] - 1.0
+                ok = ok and abs(change) <= 0.25
+                parts.append(f"{entry['case']} {run['threads']}T {change:+.0%}")
+        apart = []
         for case in results["settings"]["cases"]:
             for count in results["settings"]["threads"]:
                 a = _rate(results, case, big, count)
                 b = _rate(results, case, small, count)
-                if a is None or b is None:
-                    continue
-                change = a / b - 1.0
-                ok = ok and abs(change) <= 0.25
-                parts.append(f"{case} {count}T {change:+.0%}")
-        cpu_parts = []
-        for case in results["settings"]["cases"]:
-            a = _rate(results, case, big, 1, "element_steps_per_cpu_second")
-            b = _rate(results, case, small, 1, "element_steps_per_cpu_second")
-            if a is not None and b is not None:
-                cpu_parts.append(f"{case} {a / b - 1.0:+.0%}")
+                if a is not None and b is not None:
+                    apart.append(f"{case} {count}T {a / b - 1.0:+.0%}")
         add(f"throughput at {big} quads within 25 % of that at {small} quads",
-            ", ".join(parts) + (" (1 thread per CPU-second: " + ", ".join(cpu_parts) + ")"
-                                if cpu_parts else ""), ok if parts else None)
+            "sizes taking turns: " + ", ".join(parts)
+            + (" (timed apart, in the throughput table: " + ", ".join(apart) + ")"
+               if apart else ""), ok)
     else:
         add("throughput at 1e5 quads within 25 % of that at 1e4 quads",
             "needs two sizes about 10x apart", None)
@@ -849,7 +949,32 @@ def write_report(path: str, results: dict, command: str) -> None:
               "The driver uses at most one thread per "
               "`Simulation.items_per_thread` (3000) elements + CIEs, hence `used` < `threads` "
               "on small models.", "",
-              "## Akantu, same mesh, same steps, one thread each", ""]
+              "## Size scaling, the sizes taking turns", ""]
+    scaling = results.get("scaling") or []
+    if not scaling:
+        lines.append("Not measured: it needs two sizes about 10x apart.")
+    else:
+        lines += ["| case | threads | quads | steps per chunk | element-steps/s | change | "
+                  "per round (large / small) |", "|---|---|---|---|---|---|---|"]
+        for entry in scaling:
+            for run in entry["by_threads"]:
+                lines.append(
+                    f"| {entry['case']} | {run['threads']} | {entry['n_quads'][0]} / "
+                    f"{entry['n_quads'][1]} | {run['steps_per_chunk'][0]} / "
+                    f"{run['steps_per_chunk'][1]} | "
+                    f"{run['element_steps_per_second'][0]:.3e} / "
+                    f"{run['element_steps_per_second'][1]:.3e} | {run['ratio'] - 1.0:+.0%} | "
+                    f"{_spread(run['pair_ratios'])} |")
+        first = scaling[0]
+        lines += ["", f"Both models of a case are built and warmed up as above, then run by "
+                  f"turns, {first['rounds']} chunks each per thread count (the smaller first "
+                  "in every other round), each chunk about "
+                  f"{first['chunk_seconds']:g} s long at either size: both sizes see the same "
+                  "load of the shared machine, and each driver call's own cost (its last, "
+                  "recording step; the Python call) weighs the same in both. The throughput "
+                  "table above times the sizes minutes apart, in runs of different lengths; "
+                  "its size ratios are shown beside the target for comparison."]
+    lines += ["", "## Akantu, same mesh, same steps, one thread each", ""]
     comps = [x for x in results["akantu"] if x.get("available")]
     if not comps:
         reason = results["akantu"][0]["reason"] if results["akantu"] else "not run"

@@ -12,7 +12,7 @@ import re
 import pytest
 
 from fdem_core.bench import (CASES, benchmark_breakable_packing, build_case, build_size,
-                             run_benchmark, write_report)
+                             run_benchmark, scaling_comparison, write_report)
 from fdem_core.cli import main as cli_main
 
 HAS_AKANTU = importlib.util.find_spec("akantu") is not None
@@ -268,3 +268,37 @@ def test_cli_refuses_a_negative_min_seconds(capsys):
     assert cli_main(["bench", "--quick", "--cases", "unbreakable", "--threads", "1",
                      "--no-akantu", "--no-profile", "--min-seconds", "-1"]) != 0
     assert "--min-seconds" in capsys.readouterr().err
+
+
+def test_the_sizes_take_turns_in_chunks_of_about_the_same_length():
+    res = scaling_comparison("biaxial", QUICK_SIZE // 4, QUICK_SIZE, threads=(1, 2),
+                             chunk_seconds=0.05, rounds=3)
+    assert res["case"] == "biaxial" and res["n_quads"][1] > 2 * res["n_quads"][0]
+    assert [run["threads"] for run in res["by_threads"]] == [1, 2]
+    for run in res["by_threads"]:
+        small_steps, large_steps = run["steps_per_chunk"]
+        assert small_steps > large_steps >= 2  # a smaller model takes more steps per chunk
+        assert all(rate > 0 for rate in run["element_steps_per_second"])
+        assert len(run["pair_ratios"]) == 3
+        small_rate, large_rate = run["element_steps_per_second"]
+        assert run["ratio"] == pytest.approx(large_rate / small_rate)
+    with pytest.raises(ValueError, match="rounds must be >= 1"):
+        scaling_comparison("unbreakable", 100, 400, rounds=0)
+
+
+def test_the_scaling_target_is_judged_on_the_sizes_taking_turns(tmp_path):
+    results = run_benchmark(sizes=(QUICK_SIZE // 5, QUICK_SIZE), cases=("unbreakable",),
+                            threads=(1,), element_steps=2e4, akantu=False, profile=False,
+                            printer=lambda line: None)
+    (entry,) = results["scaling"]
+    (run,) = entry["by_threads"]
+    target = next(t for t in results["targets"] if "within 25 %" in t["target"])
+    assert target["measured"].startswith(f"sizes taking turns: unbreakable 1T "
+                                         f"{run['ratio'] - 1.0:+.0%}")
+    assert "timed apart" in target["measured"]
+    assert target["status"] == ("met" if abs(run["ratio"] - 1.0) <= 0.25 else "not met")
+    path = tmp_path / "benchmark.md"
+    write_report(str(path), results, "python -m fdem_core bench")
+    text = path.read_text()
+    assert "## Size scaling, the sizes taking turns" in text
+    assert f"| unbreakable | 1 | {entry['n_quads'][0]} / {entry['n_quads'][1]} |" in text
