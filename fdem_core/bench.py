@@ -52,6 +52,11 @@ DEFAULT_ELEMENT_STEPS = 4_000_000
 #: ``element_steps`` gives, since the speed of a shared machine changes over seconds (runs of
 #: 0.4 s were seen 40 % apart).
 DEFAULT_MIN_SECONDS = 2.0
+#: Fewest steps per chunk (a ``run()`` call) of a timed run: the biaxial protocol calls the
+#: driver every 100 steps, and each call costs more than its steps (the Python call, the last
+#: step, which records every stress and energy); in chunks of a dozen steps, as a 1e5-quad run
+#: of a few seconds would have, that cost weighs more than in any real run.
+DEFAULT_MIN_CHUNK_STEPS = 50
 
 # Initial velocity gradient of the contact-free cases (1/s): expansion (so the discs drift
 # apart) plus shear; strains stay elastic and far below the CIE strength over the timed steps.
@@ -241,7 +246,8 @@ def _steps_for(n_quads: int, element_steps: float, min_steps: int = 10) -> int:
 
 
 def time_case(case: str, n_quads: int, threads=(1, 2), element_steps=DEFAULT_ELEMENT_STEPS,
-              steps: int | None = None, chunks: int = 5, min_seconds: float = 0.0) -> dict:
+              steps: int | None = None, chunks: int = 5, min_seconds: float = 0.0,
+              min_chunk_steps: int = 0) -> dict:
     """Time one case on each thread count; the runs start from one state and do the same work.
 
     Parameters
@@ -263,6 +269,9 @@ def time_case(case: str, n_quads: int, threads=(1, 2), element_steps=DEFAULT_ELE
         Unless ``steps`` is given, the timed steps are raised so that a run on the fewest
         threads takes about this long (s), from the time of a probe after the warm-up (its
         steps are warm-up too, ``probe_steps``); 0 keeps ``element_steps``.
+    min_chunk_steps : int
+        Unless ``steps`` is given, the timed steps are raised to at least this many per chunk
+        (:data:`DEFAULT_MIN_CHUNK_STEPS`); 0 keeps them.
 
     Returns
     -------
@@ -296,6 +305,7 @@ def time_case(case: str, n_quads: int, threads=(1, 2), element_steps=DEFAULT_ELE
             finally:
                 numba.set_num_threads(saved)
             steps = max(steps, int(math.ceil(min_seconds / max(per_step, 1e-9))))
+        steps = max(steps, int(min_chunk_steps) * chunks)
     sims = [copy.deepcopy(sim) for _ in counts]
     counters = [_RefreshCounter(run_sim) for run_sim in sims]
     broken_before = int(sim.cie_failed.sum())
@@ -355,7 +365,7 @@ SCALING_ROUNDS = 6
 
 def scaling_comparison(case: str, small: int, large: int, threads=(1, 2),
                        chunk_seconds: float = SCALING_CHUNK_SECONDS,
-                       rounds: int = SCALING_ROUNDS) -> dict:
+                       rounds: int = SCALING_ROUNDS, min_chunk_steps: int = 0) -> dict:
     """Throughput of one case at two sizes, the sizes taking turns: is the cost per step linear?
 
     Timed minutes apart (as the throughput table is, size after size), two sizes see different
@@ -379,6 +389,9 @@ def scaling_comparison(case: str, small: int, large: int, threads=(1, 2),
         Wall seconds per chunk (at least 2 steps).
     rounds : int
         Chunks of each size per thread count.
+    min_chunk_steps : int
+        The chunks are made longer where the larger model's would have fewer steps than this
+        (:data:`DEFAULT_MIN_CHUNK_STEPS`), at both sizes alike.
 
     Returns
     -------
@@ -399,13 +412,14 @@ def scaling_comparison(case: str, small: int, large: int, threads=(1, 2),
         sims.append(sim)
     saved = numba.get_num_threads()
     out = {"case": case, "n_quads": [sim.mesh.n_elements for sim in sims],
-           "chunk_seconds": chunk_seconds, "rounds": rounds, "by_threads": []}
+           "chunk_seconds": chunk_seconds, "min_chunk_steps": int(min_chunk_steps),
+           "rounds": rounds, "by_threads": []}
     try:
         for count in threads:
             count = max(1, min(int(count), numba.config.NUMBA_NUM_THREADS))
             numba.set_num_threads(count)
             runs = [copy.deepcopy(sim) for sim in sims]
-            steps = []
+            per_step = []
             for run_sim in runs:
                 # a probe of at least a tenth of a chunk (its steps are warm-up too)
                 probe = 3
@@ -413,7 +427,9 @@ def scaling_comparison(case: str, small: int, large: int, threads=(1, 2),
                 while wall < 0.1 * chunk_seconds and probe < 100_000:
                     probe *= 4
                     wall, _ = _timed_run(run_sim, probe)
-                steps.append(max(2, int(round(chunk_seconds * probe / max(wall, 1e-9)))))
+                per_step.append(max(wall, 1e-9) / probe)
+            seconds_per_chunk = max(chunk_seconds, int(min_chunk_steps) * per_step[1])
+            steps = [max(2, int(round(seconds_per_chunk / t))) for t in per_step]
             seconds = [[], []]
             for r in range(rounds):
                 for j in ((0, 1) if r % 2 == 0 else (1, 0)):
@@ -649,7 +665,8 @@ def profile_biaxial(n_quads: int, threads=(1, 2), steps: int = 100, chunk: int =
 
 def run_benchmark(sizes=DEFAULT_SIZES, cases=CASES, threads=(1, 2),
                   element_steps=DEFAULT_ELEMENT_STEPS, akantu: bool = True,
-                  profile: bool = True, printer=print, min_seconds: float = 0.0) -> dict:
+                  profile: bool = True, printer=print, min_seconds: float = 0.0,
+                  min_chunk_steps: int = 0) -> dict:
     """Run the whole benchmark and print each figure as it is measured.
 
     Returns
@@ -680,11 +697,12 @@ def run_benchmark(sizes=DEFAULT_SIZES, cases=CASES, threads=(1, 2),
     results = {"machine": info, "compile": comp, "cases": [], "akantu": [], "profile": None,
                "settings": {"sizes": list(sizes), "cases": list(cases),
                             "threads": list(threads), "element_steps": element_steps,
-                            "min_seconds": min_seconds}}
+                            "min_seconds": min_seconds,
+                            "min_chunk_steps": int(min_chunk_steps)}}
     for case in cases:
         for size in sizes:
             res = time_case(case, size, threads=threads, element_steps=element_steps,
-                            min_seconds=min_seconds)
+                            min_seconds=min_seconds, min_chunk_steps=min_chunk_steps)
             results["cases"].append(res)
             for run in res["runs"]:
                 printer(f"{case:11s} {res['n_quads']:7d} quads {res['n_cie']:7d} CIEs "
@@ -704,13 +722,14 @@ def run_benchmark(sizes=DEFAULT_SIZES, cases=CASES, threads=(1, 2),
     ordered = sorted(sizes)
     if len(ordered) >= 2 and ordered[-1] >= 5 * ordered[-2]:
         for case in cases:
-            res = scaling_comparison(case, ordered[-2], ordered[-1], threads=threads)
+            res = scaling_comparison(case, ordered[-2], ordered[-1], threads=threads,
+                                     min_chunk_steps=min_chunk_steps)
             results["scaling"].append(res)
             for entry in res["by_threads"]:
                 small_rate, large_rate = entry["element_steps_per_second"]
                 printer(f"scaling {case}: {res['n_quads'][0]} and {res['n_quads'][1]} quads "
                         f"taking turns, {entry['threads']} thread(s), {res['rounds']} chunks "
-                        f"of about {res['chunk_seconds']:g} s each ({entry['steps_per_chunk'][0]}"
+                        f"of the same length ({entry['steps_per_chunk'][0]}"
                         f" and {entry['steps_per_chunk'][1]} steps): {small_rate:.3e} and "
                         f"{large_rate:.3e} bulk element-steps/s, change "
                         f"{entry['ratio'] - 1.0:+.0%} (per round {_spread(entry['pair_ratios'])})")
@@ -936,6 +955,12 @@ def write_report(path: str, results: dict, command: str) -> None:
                   f"than {min_seconds:g} s (timed on a probe after the warm-up)")
     else:
         raised = "not raised for short runs (--min-seconds 0)"
+    min_chunk = results["settings"].get("min_chunk_steps", 0)
+    if min_chunk:
+        raised += (f", and to at least {min_chunk} steps per chunk (a `run()` call; the biaxial "
+                   "protocol calls the driver every 100 steps, and a call costs more than its "
+                   "steps: the Python call, and its last step, which records every stress and "
+                   "energy)")
     lines += ["", f"steps: {results['settings']['element_steps']:.3g} element-steps / quads, "
               f"{raised}. "
               "element-steps/s: bulk quads x steps / wall time over all timed steps (the "
@@ -969,7 +994,9 @@ def write_report(path: str, results: dict, command: str) -> None:
         lines += ["", f"Both models of a case are built and warmed up as above, then run by "
                   f"turns, {first['rounds']} chunks each per thread count (the smaller first "
                   "in every other round), each chunk about "
-                  f"{first['chunk_seconds']:g} s long at either size: both sizes see the same "
+                  f"{first['chunk_seconds']:g} s long at either size (longer where the larger "
+                  f"model would take fewer than {first.get('min_chunk_steps', 0)} steps in it): "
+                  "both sizes see the same "
                   "load of the shared machine, and each driver call's own cost (its last, "
                   "recording step; the Python call) weighs the same in both. The throughput "
                   "table above times the sizes minutes apart, in runs of different lengths; "
@@ -1122,11 +1149,11 @@ def benchmark_breakable_packing(n_quads: int = 10_000, steps: int = 2000, warmup
 
 def main(sizes=DEFAULT_SIZES, cases=CASES, threads=(1, 2), element_steps=DEFAULT_ELEMENT_STEPS,
          akantu=True, profile=True, report=None, command="python -m fdem_core bench",
-         min_seconds=DEFAULT_MIN_SECONDS) -> dict:
+         min_seconds=DEFAULT_MIN_SECONDS, min_chunk_steps=DEFAULT_MIN_CHUNK_STEPS) -> dict:
     """Run the benchmark, print it, and write the report if asked; returns the figures."""
     results = run_benchmark(sizes=sizes, cases=cases, threads=threads,
                             element_steps=element_steps, akantu=akantu, profile=profile,
-                            min_seconds=min_seconds)
+                            min_seconds=min_seconds, min_chunk_steps=min_chunk_steps)
     if report:
         write_report(report, results, command)
         print(f"wrote {report}")

@@ -33,7 +33,8 @@ def _demo(args) -> int:
 
 
 def _bench(args) -> int:
-    from .bench import CASES, DEFAULT_ELEMENT_STEPS, DEFAULT_MIN_SECONDS, DEFAULT_SIZES
+    from .bench import (CASES, DEFAULT_ELEMENT_STEPS, DEFAULT_MIN_CHUNK_STEPS,
+                        DEFAULT_MIN_SECONDS, DEFAULT_SIZES)
     from .bench import main as bench_main
 
     sizes = args.sizes or ([400] if args.quick else list(DEFAULT_SIZES))
@@ -43,11 +44,16 @@ def _bench(args) -> int:
         min_seconds = 0.0 if args.quick else DEFAULT_MIN_SECONDS
     if min_seconds < 0:
         raise ValueError(f"--min-seconds must be >= 0, got {min_seconds}")
+    min_chunk_steps = args.min_chunk_steps
+    if min_chunk_steps is None:
+        min_chunk_steps = 0 if args.quick else DEFAULT_MIN_CHUNK_STEPS
+    if min_chunk_steps < 0:
+        raise ValueError(f"--min-chunk-steps must be >= 0, got {min_chunk_steps}")
     results = bench_main(sizes=sizes, cases=args.cases or list(CASES), threads=args.threads,
                          element_steps=element_steps, akantu=not args.no_akantu,
                          profile=not args.no_profile, report=args.report,
                          command=" ".join(["python -m fdem_core"] + sys.argv[1:]),
-                         min_seconds=min_seconds)
+                         min_seconds=min_seconds, min_chunk_steps=min_chunk_steps)
     if args.out:
         write_text_atomically(args.out, json.dumps(results, indent=1, default=str))
     return 0
@@ -171,6 +177,9 @@ def _parser() -> argparse.ArgumentParser:
     bench.add_argument("--min-seconds", type=float, metavar="S", help="shortest timed run on "
                        "the fewest threads (s): cheap cases get more steps than --element-steps "
                        "gives (default 2; --quick: 0, off)")
+    bench.add_argument("--min-chunk-steps", type=int, metavar="N", help="fewest steps per "
+                       "run() call of a timed run, where the sizes and thread counts take turns "
+                       "(default 50; --quick: 0, off)")
     bench.add_argument("--quick", action="store_true", help="smallest size and few steps: a "
                        "check that everything runs, not a measurement")
     bench.add_argument("--no-akantu", action="store_true", help="skip the Akantu comparison")

@@ -227,9 +227,11 @@ def test_report_has_machine_figures_and_targets(quick, tmp_path):
     longer = copy.deepcopy(results)
     longer["settings"]["min_seconds"] = 2.0
     longer["settings"]["threads"] = [2, 1]
+    longer["settings"]["min_chunk_steps"] = 50
     write_report(str(path), longer, "python -m fdem_core bench")
-    assert "raised where a run on 1 thread(s) (the fewest) would take less than 2 s" in \
-        path.read_text()
+    text = path.read_text()
+    assert "raised where a run on 1 thread(s) (the fewest) would take less than 2 s" in text
+    assert "and to at least 50 steps per chunk" in text
 
 
 def test_cli_quick_writes_report(tmp_path, capsys):
@@ -264,10 +266,25 @@ def test_min_seconds_lengthens_only_the_runs_that_would_be_too_short():
     assert same["steps"] == plain["steps"] and same["probe_steps"] > 0
 
 
-def test_cli_refuses_a_negative_min_seconds(capsys):
+def test_min_chunk_steps_lengthens_the_chunks_of_a_short_run():
+    from fdem_core.bench import time_case
+
+    plain = time_case("unbreakable", QUICK_SIZE, threads=(1,), element_steps=1e4)
+    assert plain["steps"] < 5 * 20
+    longer = time_case("unbreakable", QUICK_SIZE, threads=(1,), element_steps=1e4,
+                       min_chunk_steps=20)
+    assert longer["steps"] == 5 * 20 and longer["runs"][0]["chunks"] == 5
+    # a run with chunks long enough already is left as it is
+    same = time_case("unbreakable", QUICK_SIZE, threads=(1,), element_steps=1e4,
+                     min_chunk_steps=2)
+    assert same["steps"] == plain["steps"]
+
+
+@pytest.mark.parametrize("option", ["--min-seconds", "--min-chunk-steps"])
+def test_cli_refuses_a_negative_minimum(capsys, option):
     assert cli_main(["bench", "--quick", "--cases", "unbreakable", "--threads", "1",
-                     "--no-akantu", "--no-profile", "--min-seconds", "-1"]) != 0
-    assert "--min-seconds" in capsys.readouterr().err
+                     "--no-akantu", "--no-profile", option, "-1"]) != 0
+    assert option in capsys.readouterr().err
 
 
 def test_the_sizes_take_turns_in_chunks_of_about_the_same_length():
@@ -284,6 +301,11 @@ def test_the_sizes_take_turns_in_chunks_of_about_the_same_length():
         assert run["ratio"] == pytest.approx(large_rate / small_rate)
     with pytest.raises(ValueError, match="rounds must be >= 1"):
         scaling_comparison("unbreakable", 100, 400, rounds=0)
+    # chunks long enough for the larger model to take at least min_chunk_steps
+    res = scaling_comparison("unbreakable", QUICK_SIZE // 4, QUICK_SIZE, threads=(1,),
+                             chunk_seconds=1e-4, rounds=2, min_chunk_steps=30)
+    small_steps, large_steps = res["by_threads"][0]["steps_per_chunk"]
+    assert large_steps >= 29 and small_steps > large_steps
 
 
 def test_the_scaling_target_is_judged_on_the_sizes_taking_turns(tmp_path):
