@@ -606,6 +606,7 @@ def profile_biaxial(n_quads: int, threads=(1, 2), steps: int = 100, chunk: int =
         Per thread count, for each clock (``wall``; ``cpu``: CPU time of all the process's
         threads, not inflated by other work on the machine): ``step_seconds`` (measured, per
         step), ``phases`` (seconds per step: bulk, cohesive, gather, contact_narrow,
+        contact_bookkeeping, contact_dashpot,
         integration, contact_broad amortised over the measured rebuild interval, refresh) and
         ``rest`` (measured minus the phases); plus ``rebuilds``, ``refreshes``, ``pairs``,
         ``chunks``.
@@ -619,7 +620,8 @@ def profile_biaxial(n_quads: int, threads=(1, 2), steps: int = 100, chunk: int =
     saved = numba.get_num_threads()
     out = {"n_quads": sim.mesh.n_elements, "n_cie": sim.mesh.n_cie, "steps": steps,
            "chunk": chunk, "by_threads": []}
-    names = ("bulk", "cohesive", "gather", "contact_narrow", "integration")
+    names = ("bulk", "cohesive", "gather", "contact_narrow", "contact_bookkeeping",
+             "contact_dashpot", "integration")
     for count in threads:
         count = max(1, min(int(count), numba.config.NUMBA_NUM_THREADS))
         run_sim = copy.deepcopy(sim)
@@ -770,7 +772,10 @@ def run_benchmark(sizes=DEFAULT_SIZES, cases=CASES, threads=(1, 2),
     else:
         results["akantu"].append({"available": False, "reason": "not requested (--no-akantu)"})
     if profile and "biaxial" in cases:
-        prof = profile_biaxial(max(sizes), threads=threads)
+        # in chunks as long as the timed runs' (each chunk is one driver call)
+        chunk = max(10, int(min_chunk_steps))
+        prof = profile_biaxial(max(sizes), threads=threads, steps=max(100, 4 * chunk),
+                               chunk=chunk)
         results["profile"] = prof
         for entry in prof["by_threads"]:
             for clock in ("wall", "cpu"):
@@ -1061,12 +1066,16 @@ def write_report(path: str, results: dict, command: str) -> None:
                   "load of the machine). The broad phase "
                   "is amortised over the rebuilds seen, the contact-surface refreshes (Python, "
                   "after CIE failures) are timed during the run. `rest` = measured step minus "
-                  "the phases: what the phase loops leave out (the contact scatter and wall "
-                  "sums, which are serial; the Verlet check, the clearing of the contact "
-                  "forces, the per-node dissipation sums and pair-history copy, the dashpot "
-                  "works, external work, the Python call of the driver and its last, recording "
-                  "step, once per chunk) and what the medians of the separate measurements "
-                  "leave. On this shared machine read the CPU rows for the split.", "",
+                  "the phases: what the phase loops leave out (the Verlet check and the "
+                  "contact nodes' share of the velocity update, which the driver runs inside "
+                  "its node loops, the supports and servo walls, external work, the health "
+                  "checks, the Python call of the driver and its last, recording step, once "
+                  "per chunk) and what the medians of the separate measurements leave. "
+                  "`contact_bookkeeping` is the contact step around its kernels (clearing the "
+                  "contact nodes' forces, their dissipation sums and pair-history copies, the "
+                  "serial scatter of the pair forces, the wall forces per node and the serial "
+                  "wall totals); `contact_dashpot` the dashpot works over the second "
+                  "half-step. On this shared machine read the CPU rows for the split.", "",
                   "| threads | clock | measured ms/step | " + " | ".join(
                       prof["by_threads"][0]["wall"]["phases"]) + " | rest | element-steps/s |",
                   "|---|---|---|" + "---|" * (len(prof["by_threads"][0]["wall"]["phases"]) + 2)]

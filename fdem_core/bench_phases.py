@@ -18,6 +18,10 @@ Python:
   the CIEs, with the CIEs and the gather): ``cohesive`` and ``gather`` are what each adds;
 * ``contact_narrow``: node-to-segment and node-to-wall forces of the current pair list;
 * ``contact_broad``: one rebuild of the Verlet pair list (cell grid);
+* ``contact_bookkeeping``: what the contact step does around those kernels: clearing the
+  contact nodes' forces, their dissipation sums and pair-history copies, the (serial) scatter
+  of the pair forces, the wall forces per node and the (serial) wall totals;
+* ``contact_dashpot``: the dashpot works of the contacts over the second half-step;
 * ``integration``: the node moves and the velocity update (without local damping, as in the
   benchmark's cases; with it the driver runs a slower loop with a branch per dof).
 
@@ -40,7 +44,8 @@ from numba import njit, prange
 
 from .bulk import _quad_forces
 from .cohesive import _cie_forces
-from .contact import _build_candidates, _segment_contacts, _wall_contacts
+from .contact import (WALL_IDLE, _build_candidates, _dashpot_mid_step_works, _segment_contacts,
+                      _wall_contacts)
 from .solver import BLOCK, _gathered_forces, _undamped_velocity_update
 
 __all__ = ["phase_times"]
@@ -133,6 +138,87 @@ def _narrow_phase(repeats, dt, position, velocity, mass, contact_nodes, contact_
 
 
 @njit(parallel=True, cache=True)
+def _contact_bookkeeping_phase(repeats, contact_nodes, contact_force, pair_start, pair_count,
+                               pair_node, pair_segment, pair_xi, pair_state, pair_force,
+                               pair_dissipation, pair_ft_old, pair_ft_new,
+                               node_contact_dissipation, wall_node_state, wall_node_force,
+                               wall_node_dissipation, wall_ft_old, wall_ft_new, wall_force):
+    # What the driver's contact step does around the kernels (step 4 of _advance): clear the
+    # contact nodes' forces, sum each node's dissipation and copy its pairs' new history (in
+    # the kernels' parallel loop), scatter the pair forces (serial), add the wall forces per
+    # node (parallel) and sum the wall totals (serial); on scratch copies.
+    n_contact = contact_nodes.shape[0]
+    n_walls = wall_force.shape[0]
+    for _ in range(repeats):
+        for b in prange((n_contact + BLOCK - 1) // BLOCK):
+            first = b * BLOCK
+            last = min(first + BLOCK, n_contact)
+            for i in range(first, last):
+                contact_force[contact_nodes[i], 0] = 0.0
+                contact_force[contact_nodes[i], 1] = 0.0
+            for i in range(first, last):
+                node = contact_nodes[i]
+                for p in range(pair_start[i], pair_start[i + 1]):
+                    node_contact_dissipation[node, 0] += pair_dissipation[p, 0]
+                    node_contact_dissipation[node, 1] += pair_dissipation[p, 1]
+                    for col in range(pair_ft_old.shape[1]):
+                        pair_ft_old[p, col] = pair_ft_new[p, col]
+                if wall_node_state[i] == WALL_IDLE:
+                    continue
+                for w in range(n_walls):
+                    node_contact_dissipation[node, 0] += wall_node_dissipation[i, w, 0]
+                    node_contact_dissipation[node, 1] += wall_node_dissipation[i, w, 1]
+        for p in range(pair_count):
+            if pair_state[p] == 1:
+                node = contact_nodes[pair_node[p]]
+                a = pair_segment[p, 0]
+                b = pair_segment[p, 1]
+                xi = pair_xi[p]
+                for d in range(2):
+                    f = pair_force[p, d]
+                    contact_force[node, d] += f
+                    contact_force[a, d] -= (1.0 - xi) * f
+                    contact_force[b, d] -= xi * f
+        if n_walls > 0:
+            for i in prange(n_contact):
+                if wall_node_state[i] == WALL_IDLE:
+                    continue
+                node = contact_nodes[i]
+                for w in range(n_walls):
+                    wall_ft_old[i, w, 0] = wall_ft_new[i, w, 0]
+                    wall_ft_old[i, w, 1] = wall_ft_new[i, w, 1]
+                    for d in range(2):
+                        contact_force[node, d] += wall_node_force[i, w, d]
+            for i in range(n_contact):
+                if wall_node_state[i] == WALL_IDLE:
+                    continue
+                for w in range(n_walls):
+                    for d in range(2):
+                        wall_force[w, d] -= wall_node_force[i, w, d]
+
+
+@njit(parallel=True, cache=True)
+def _dashpot_phase(repeats, dt, position, velocity, velocity_previous, contact_nodes,
+                   pair_start, pair_segment, pair_xi, pair_state, pair_dashpot_force,
+                   pair_dissipation, wall_normal, wall_velocity, wall_displacement_step,
+                   wall_node_dashpot_force, wall_node_dissipation, wall_node_state,
+                   node_contact_dissipation):
+    # The driver's dashpot mid-step works (end of step 6 of _advance), on scratch copies of the
+    # dissipations.
+    n_contact = contact_nodes.shape[0]
+    for _ in range(repeats):
+        for b in prange((n_contact + BLOCK - 1) // BLOCK):
+            first = b * BLOCK
+            last = min(first + BLOCK, n_contact)
+            _dashpot_mid_step_works(first, last, dt, position, velocity, velocity_previous,
+                                    contact_nodes, pair_start, pair_segment, pair_xi,
+                                    pair_state, pair_dashpot_force, pair_dissipation,
+                                    wall_normal, wall_velocity, wall_displacement_step,
+                                    wall_node_dashpot_force, wall_node_dissipation,
+                                    wall_node_state, node_contact_dissipation)
+
+
+@njit(parallel=True, cache=True)
 def _integration_phase(repeats, dt, position, velocity, mass, contact_force, internal_force):
     # The driver's two node loops (move, velocity update without local damping), on scratch
     # copies, as in a step that does not record (the previous velocities are then kept for the
@@ -195,7 +281,8 @@ def phase_times(sim, repeats: int = 20) -> dict:
     Returns
     -------
     dict
-        ``bulk, cohesive, gather, contact_narrow, contact_broad, integration``: (wall, CPU)
+        ``bulk, cohesive, gather, contact_narrow, contact_broad, contact_bookkeeping,
+        contact_dashpot, integration``: (wall, CPU)
         seconds per call on the current Numba thread count (CPU time of all the process's
         threads); ``cohesive`` and ``gather`` are what each adds to the driver's element
         loop (the least disturbed of 4 alternating rounds of each variant);
@@ -269,6 +356,20 @@ def phase_times(sim, repeats: int = 20) -> dict:
             sim._verlet_margin, new_node, new_seg)
     out["pairs"] = int(_build_candidates(*args))
     out["contact_broad"] = _timed(_broad_phase, repeats, *args)
+    out["contact_bookkeeping"] = _timed(
+        _contact_bookkeeping_phase, repeats, sim._contact_nodes, sim._contact_force.copy(),
+        sim._pair_start, max(int(sim._pair_count[0]), 0), sim._pair_node, sim._pair_segment,
+        sim._pair_xi, sim._pair_state, sim._pair_force, sim._pair_dissipation,
+        sim._pair_ft_old.copy(), sim._pair_ft_new, sim._node_contact_dissipation.copy(),
+        sim._wall_node_state, sim._wall_node_force, sim._wall_node_dissipation,
+        sim._wall_ft_old.copy(), sim._wall_ft_new, np.zeros_like(sim._wall_force))
+    out["contact_dashpot"] = _timed(
+        _dashpot_phase, repeats, sim.dt, sim.position, sim.velocity, sim.velocity_previous,
+        sim._contact_nodes, sim._pair_start, sim._pair_segment, sim._pair_xi, sim._pair_state,
+        sim._pair_dashpot_force, sim._pair_dissipation.copy(), sim.wall_normal,
+        sim.wall_velocity, sim._wall_displacement_step, sim._wall_node_dashpot_force,
+        sim._wall_node_dissipation.copy(), sim._wall_node_state,
+        sim._node_contact_dissipation.copy())
     out["integration"] = _timed(_integration_phase, repeats, 0.0, sim.position.copy(),
                                 sim.velocity.copy(), sim.mass, sim._contact_force,
                                 sim._internal_force)

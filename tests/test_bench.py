@@ -96,6 +96,7 @@ def test_quick_benchmark_figures_are_consistent(quick):
         for clock in ("wall", "cpu"):
             prof = entry[clock]
             assert set(prof["phases"]) == {"bulk", "cohesive", "gather", "contact_narrow",
+                                           "contact_bookkeeping", "contact_dashpot",
                                            "integration", "contact_broad", "refresh"}
             assert all(value >= 0 for value in prof["phases"].values())
             assert prof["step_seconds"] > 0
