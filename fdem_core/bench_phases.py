@@ -44,9 +44,10 @@ from numba import njit, prange
 
 from .bulk import _quad_forces
 from .cohesive import _cie_forces
-from .contact import (WALL_IDLE, _build_candidates, _dashpot_mid_step_works, _segment_contacts,
-                      _wall_contacts)
-from .solver import BLOCK, _gathered_forces, _undamped_velocity_update
+from .contact import _build_candidates, _segment_contacts, _wall_contacts
+from .solver import (BLOCK, _add_wall_forces, _clear_contact_forces, _contact_node_bookkeeping,
+                     _dashpot_works, _gathered_forces, _scatter_pair_forces,
+                     _undamped_velocity_update, _wall_totals)
 
 __all__ = ["phase_times"]
 
@@ -148,74 +149,29 @@ def _contact_bookkeeping_phase(repeats, contact_nodes, contact_force, pair_start
     # the kernels' parallel loop), scatter the pair forces (serial), add the wall forces per
     # node (parallel) and sum the wall totals (serial); on scratch copies.
     n_contact = contact_nodes.shape[0]
-    n_walls = wall_force.shape[0]
     for _ in range(repeats):
         for b in prange((n_contact + BLOCK - 1) // BLOCK):
             first = b * BLOCK
             last = min(first + BLOCK, n_contact)
-            for i in range(first, last):
-                contact_force[contact_nodes[i], 0] = 0.0
-                contact_force[contact_nodes[i], 1] = 0.0
-            for i in range(first, last):
-                node = contact_nodes[i]
-                for p in range(pair_start[i], pair_start[i + 1]):
-                    node_contact_dissipation[node, 0] += pair_dissipation[p, 0]
-                    node_contact_dissipation[node, 1] += pair_dissipation[p, 1]
-                    for col in range(pair_ft_old.shape[1]):
-                        pair_ft_old[p, col] = pair_ft_new[p, col]
-                if wall_node_state[i] == WALL_IDLE:
-                    continue
-                for w in range(n_walls):
-                    node_contact_dissipation[node, 0] += wall_node_dissipation[i, w, 0]
-                    node_contact_dissipation[node, 1] += wall_node_dissipation[i, w, 1]
-        for p in range(pair_count):
-            if pair_state[p] == 1:
-                node = contact_nodes[pair_node[p]]
-                a = pair_segment[p, 0]
-                b = pair_segment[p, 1]
-                xi = pair_xi[p]
-                for d in range(2):
-                    f = pair_force[p, d]
-                    contact_force[node, d] += f
-                    contact_force[a, d] -= (1.0 - xi) * f
-                    contact_force[b, d] -= xi * f
-        if n_walls > 0:
-            for i in prange(n_contact):
-                if wall_node_state[i] == WALL_IDLE:
-                    continue
-                node = contact_nodes[i]
-                for w in range(n_walls):
-                    wall_ft_old[i, w, 0] = wall_ft_new[i, w, 0]
-                    wall_ft_old[i, w, 1] = wall_ft_new[i, w, 1]
-                    for d in range(2):
-                        contact_force[node, d] += wall_node_force[i, w, d]
-            for i in range(n_contact):
-                if wall_node_state[i] == WALL_IDLE:
-                    continue
-                for w in range(n_walls):
-                    for d in range(2):
-                        wall_force[w, d] -= wall_node_force[i, w, d]
+            _clear_contact_forces(first, last, contact_nodes, contact_force)
+            _contact_node_bookkeeping(first, last, contact_nodes, pair_start, pair_dissipation,
+                                      pair_ft_old, pair_ft_new, wall_node_state,
+                                      wall_node_dissipation, node_contact_dissipation)
+        _scatter_pair_forces(pair_count, contact_nodes, pair_node, pair_segment, pair_xi,
+                             pair_state, pair_force, contact_force)
+        if wall_force.shape[0] > 0:
+            for b in prange((n_contact + BLOCK - 1) // BLOCK):
+                _add_wall_forces(b * BLOCK, min(b * BLOCK + BLOCK, n_contact), contact_nodes,
+                                 wall_node_state, wall_ft_old, wall_ft_new, wall_node_force,
+                                 contact_force)
+            _wall_totals(wall_node_state, wall_node_force, wall_force)
 
 
-@njit(parallel=True, cache=True)
-def _dashpot_phase(repeats, dt, position, velocity, velocity_previous, contact_nodes,
-                   pair_start, pair_segment, pair_xi, pair_state, pair_dashpot_force,
-                   pair_dissipation, wall_normal, wall_velocity, wall_displacement_step,
-                   wall_node_dashpot_force, wall_node_dissipation, wall_node_state,
-                   node_contact_dissipation):
-    # The driver's dashpot mid-step works (end of step 6 of _advance), on scratch copies of the
-    # dissipations.
-    n_contact = contact_nodes.shape[0]
+def _dashpot_phase(repeats, *args):
+    # The driver's dashpot works (end of step 6 of _advance), on scratch copies of the
+    # dissipations, ``repeats`` times.
     for _ in range(repeats):
-        for b in prange((n_contact + BLOCK - 1) // BLOCK):
-            first = b * BLOCK
-            last = min(first + BLOCK, n_contact)
-            _dashpot_mid_step_works(first, last, dt, position, velocity, velocity_previous,
-                                    contact_nodes, pair_start, pair_segment, pair_xi,
-                                    pair_state, pair_dashpot_force, pair_dissipation,
-                                    wall_normal, wall_velocity, wall_displacement_step,
-                                    wall_node_dashpot_force, wall_node_dissipation,
-                                    wall_node_state, node_contact_dissipation)
+        _dashpot_works(*args)
 
 
 @njit(parallel=True, cache=True)

@@ -399,6 +399,107 @@ def _undamped_velocity_update(first, last, dt, velocity, velocity_previous, mass
             v[2 * j + 1] = v[2 * j + 1] + dt * (contact[2 * j + 1] - internal[2 * j + 1]) / m_j
 
 
+@njit(cache=True, inline="always")
+def _clear_contact_forces(first, last, contact_nodes, contact_force):
+    """Zero the contact force (N/m) of contact nodes ``first <= i < last``: the only nodes a
+    contact acts on (slaves, ends of active segments, wall contacts)."""
+    for i in range(first, last):
+        contact_force[contact_nodes[i], 0] = 0.0
+        contact_force[contact_nodes[i], 1] = 0.0
+
+
+@njit(cache=True, inline="always")
+def _contact_node_bookkeeping(first, last, contact_nodes, pair_start, pair_dissipation,
+                              pair_ft_old, pair_ft_new, wall_node_state, wall_node_dissipation,
+                              node_contact_dissipation):
+    """After the contact kernels, for contact nodes ``first <= i < last``: add this step's
+    dissipation of their pairs and walls to ``node_contact_dissipation`` (J/m), and make their
+    pairs' new history the one the next step reads (each pair is one node's, so this runs in
+    parallel over node blocks once the kernels are done with it)."""
+    n_walls = wall_node_dissipation.shape[1]
+    for i in range(first, last):
+        node = contact_nodes[i]
+        for p in range(pair_start[i], pair_start[i + 1]):
+            node_contact_dissipation[node, 0] += pair_dissipation[p, 0]
+            node_contact_dissipation[node, 1] += pair_dissipation[p, 1]
+            for col in range(pair_ft_old.shape[1]):
+                pair_ft_old[p, col] = pair_ft_new[p, col]
+        if wall_node_state[i] == WALL_IDLE:
+            continue  # its wall results are all zero (most nodes)
+        for w in range(n_walls):
+            node_contact_dissipation[node, 0] += wall_node_dissipation[i, w, 0]
+            node_contact_dissipation[node, 1] += wall_node_dissipation[i, w, 1]
+
+
+@njit(cache=True)
+def _scatter_pair_forces(count, contact_nodes, pair_node, pair_segment, pair_xi, pair_state,
+                         pair_force, contact_force):
+    """Add the force (N/m) of every active pair ``p < count`` to its slave node, and its
+    reaction to the segment's end nodes, ``(1 - xi)`` and ``xi`` of it: serially, in pair
+    order (a node may be the slave of some pairs and the master of others)."""
+    for p in range(count):
+        if pair_state[p] == 1:
+            node = contact_nodes[pair_node[p]]
+            a = pair_segment[p, 0]
+            b = pair_segment[p, 1]
+            xi = pair_xi[p]
+            for d in range(2):
+                f = pair_force[p, d]
+                contact_force[node, d] += f
+                contact_force[a, d] -= (1.0 - xi) * f
+                contact_force[b, d] -= xi * f
+
+
+@njit(cache=True, inline="always")
+def _add_wall_forces(first, last, contact_nodes, wall_node_state, wall_ft_old, wall_ft_new,
+                     wall_node_force, contact_force):
+    """Add the wall forces (N/m) of contact nodes ``first <= i < last`` to their contact force,
+    in wall order, and make their new wall history the one the next step reads. Contact nodes
+    are distinct, so this runs in parallel over node blocks."""
+    n_walls = wall_node_force.shape[1]
+    for i in range(first, last):
+        if wall_node_state[i] == WALL_IDLE:
+            continue  # history and forces zero, old and new
+        node = contact_nodes[i]
+        for w in range(n_walls):
+            wall_ft_old[i, w, 0] = wall_ft_new[i, w, 0]
+            wall_ft_old[i, w, 1] = wall_ft_new[i, w, 1]
+            for d in range(2):
+                contact_force[node, d] += wall_node_force[i, w, d]
+
+
+@njit(cache=True)
+def _wall_totals(wall_node_state, wall_node_force, wall_force):
+    """Subtract every contact node's wall forces from ``wall_force`` (N/m; the force on the
+    wall), serially, in node order."""
+    for i in range(wall_node_state.shape[0]):
+        if wall_node_state[i] == WALL_IDLE:
+            continue
+        for w in range(wall_force.shape[0]):
+            for d in range(2):
+                wall_force[w, d] -= wall_node_force[i, w, d]
+
+
+@njit(parallel=True, cache=True)
+def _dashpot_works(dt, position, velocity, velocity_previous, contact_nodes, pair_start,
+                   pair_segment, pair_xi, pair_state, pair_dashpot_force, pair_dissipation,
+                   wall_normal, wall_velocity, wall_displacement_step, wall_node_dashpot_force,
+                   wall_node_dissipation, wall_node_state, node_contact_dissipation):
+    """The dashpot works of every contact over the second half-step
+    (:func:`fdem_core.contact._dashpot_mid_step_works`), in parallel over blocks of contact
+    nodes, once the new velocities are known."""
+    n_contact = contact_nodes.shape[0]
+    for b in prange((n_contact + BLOCK - 1) // BLOCK):
+        first = b * BLOCK
+        last = min(first + BLOCK, n_contact)
+        _dashpot_mid_step_works(first, last, dt, position, velocity, velocity_previous,
+                                contact_nodes, pair_start, pair_segment, pair_xi, pair_state,
+                                pair_dashpot_force, pair_dissipation, wall_normal,
+                                wall_velocity, wall_displacement_step, wall_node_dashpot_force,
+                                wall_node_dissipation, wall_node_state,
+                                node_contact_dissipation)
+
+
 @njit(parallel=True, cache=True)
 def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild, first_is_new,
              position, velocity, velocity_previous, mass, fixed, prescribed_velocity,
@@ -591,9 +692,7 @@ def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild, first_is_n
         for b in prange(n_contact_blocks):
             first = b * BLOCK
             last = min(first + BLOCK, n_contact)
-            for i in range(first, last):
-                contact_force[contact_nodes[i], 0] = 0.0
-                contact_force[contact_nodes[i], 1] = 0.0
+            _clear_contact_forces(first, last, contact_nodes, contact_force)
             if not any_contact:
                 continue
             _segment_contacts(first, last, dt, position, velocity, mass, contact_nodes,
@@ -609,31 +708,11 @@ def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild, first_is_n
                            wall_friction, normal_penalty, tangential_penalty, contact_damping,
                            wall_ft_old, wall_ft_new, wall_node_force, wall_node_energy,
                            wall_node_dissipation, wall_node_dashpot_force, wall_node_state)
-            for i in range(first, last):
-                node = contact_nodes[i]
-                for p in range(pair_start[i], pair_start[i + 1]):
-                    node_contact_dissipation[node, 0] += pair_dissipation[p, 0]
-                    node_contact_dissipation[node, 1] += pair_dissipation[p, 1]
-                    # the new history of the node's pairs, read in the next step (each pair
-                    # is one node's: copied here, in parallel, once the kernel is done with it)
-                    for col in range(pair_ft_old.shape[1]):
-                        pair_ft_old[p, col] = pair_ft_new[p, col]
-                if wall_node_state[i] == WALL_IDLE:
-                    continue  # its wall results are all zero (most nodes)
-                for w in range(n_walls):
-                    node_contact_dissipation[node, 0] += wall_node_dissipation[i, w, 0]
-                    node_contact_dissipation[node, 1] += wall_node_dissipation[i, w, 1]
-        for p in range(max(pair_count[0], 0)):
-            if pair_state[p] == 1:
-                node = contact_nodes[pair_node[p]]
-                a = pair_segment[p, 0]
-                b = pair_segment[p, 1]
-                xi = pair_xi[p]
-                for d in range(2):
-                    f = pair_force[p, d]
-                    contact_force[node, d] += f
-                    contact_force[a, d] -= (1.0 - xi) * f
-                    contact_force[b, d] -= xi * f
+            _contact_node_bookkeeping(first, last, contact_nodes, pair_start, pair_dissipation,
+                                      pair_ft_old, pair_ft_new, wall_node_state,
+                                      wall_node_dissipation, node_contact_dissipation)
+        _scatter_pair_forces(max(pair_count[0], 0), contact_nodes, pair_node, pair_segment,
+                             pair_xi, pair_state, pair_force, contact_force)
         for w in range(n_walls):
             wall_force_previous[w, 0] = wall_force[w, 0]
             wall_force_previous[w, 1] = wall_force[w, 1]
@@ -643,22 +722,12 @@ def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild, first_is_n
         # additions per node keep their order (pairs above, then walls in order). (Without
         # walls there is nothing to add, nor any wall state to look at.)
         if n_walls > 0:
-            for i in prange(n_contact):
-                if wall_node_state[i] == WALL_IDLE:
-                    continue  # history and forces zero, old and new
-                node = contact_nodes[i]
-                for w in range(n_walls):
-                    wall_ft_old[i, w, 0] = wall_ft_new[i, w, 0]
-                    wall_ft_old[i, w, 1] = wall_ft_new[i, w, 1]
-                    for d in range(2):
-                        contact_force[node, d] += wall_node_force[i, w, d]
+            for b in prange((n_contact + BLOCK - 1) // BLOCK):
+                _add_wall_forces(b * BLOCK, min(b * BLOCK + BLOCK, n_contact), contact_nodes,
+                                 wall_node_state, wall_ft_old, wall_ft_new, wall_node_force,
+                                 contact_force)
             # The wall totals are sums over the nodes: serial, in node order.
-            for i in range(n_contact):
-                if wall_node_state[i] == WALL_IDLE:
-                    continue
-                for w in range(n_walls):
-                    for d in range(2):
-                        wall_force[w, d] -= wall_node_force[i, w, d]
+            _wall_totals(wall_node_state, wall_node_force, wall_force)
         had_contact = any_contact
         # 5. External work (trapezoidal in time): walls push with -wall_force.
         if k > 0 or first_is_new:
@@ -767,15 +836,11 @@ def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild, first_is_n
                 wall_velocity[w, 1] = speed * wall_normal[w, 1]
         # Contact dashpots: their work with the velocity after the step too (leapfrog).
         if any_contact:
-            for b in prange((n_contact + BLOCK - 1) // BLOCK):
-                first = b * BLOCK
-                last = min(first + BLOCK, n_contact)
-                _dashpot_mid_step_works(first, last, dt, position, velocity, velocity_previous,
-                                        contact_nodes, pair_start, pair_segment, pair_xi,
-                                        pair_state, pair_dashpot_force, pair_dissipation,
-                                        wall_normal, wall_velocity, wall_displacement_step,
-                                        wall_node_dashpot_force, wall_node_dissipation,
-                                        wall_node_state, node_contact_dissipation)
+            _dashpot_works(dt, position, velocity, velocity_previous, contact_nodes, pair_start,
+                           pair_segment, pair_xi, pair_state, pair_dashpot_force,
+                           pair_dissipation, wall_normal, wall_velocity, wall_displacement_step,
+                           wall_node_dashpot_force, wall_node_dissipation, wall_node_state,
+                           node_contact_dissipation)
         # Health and topology.
         finite = True
         for w in range(n_walls):
