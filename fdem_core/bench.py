@@ -421,10 +421,11 @@ def scaling_comparison(case: str, small: int, large: int, threads=(1, 2),
             runs = [copy.deepcopy(sim) for sim in sims]
             per_step = []
             for run_sim in runs:
-                # a probe of at least a tenth of a chunk (its steps are warm-up too)
+                # a probe of at least a tenth of a chunk and 20 ms (shorter, a small model's
+                # time per step is mostly noise; its steps are warm-up too)
                 probe = 3
                 wall, _ = _timed_run(run_sim, probe)
-                while wall < 0.1 * chunk_seconds and probe < 100_000:
+                while wall < max(0.1 * chunk_seconds, 0.02) and probe < 100_000:
                     probe *= 4
                     wall, _ = _timed_run(run_sim, probe)
                 per_step.append(max(wall, 1e-9) / probe)
