@@ -400,6 +400,16 @@ def _undamped_velocity_update(first, last, dt, velocity, velocity_previous, mass
 
 
 @njit(cache=True, inline="always")
+def _keep_contact_previous(first, last, contact_nodes, velocity, velocity_previous):
+    """``v_{n-1/2}`` of contact nodes ``first <= j < last``, kept before the velocity update
+    for the dashpot works."""
+    for j in range(first, last):
+        node = contact_nodes[j]
+        velocity_previous[node, 0] = velocity[node, 0]
+        velocity_previous[node, 1] = velocity[node, 1]
+
+
+@njit(cache=True, inline="always")
 def _clear_contact_forces(first, last, contact_nodes, contact_force):
     """Zero the contact force (N/m) of contact nodes ``first <= i < last``: the only nodes a
     contact acts on (slaves, ends of active segments, wall contacts)."""
@@ -752,10 +762,9 @@ def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild, first_is_n
         keep_contact_previous = any_contact and not record
         if not record:
             if keep_contact_previous and local_damping > 0.0:
-                for j in prange(n_contact):
-                    node = contact_nodes[j]
-                    velocity_previous[node, 0] = velocity[node, 0]
-                    velocity_previous[node, 1] = velocity[node, 1]
+                for b in prange(n_node_blocks):
+                    _keep_contact_previous(contact_block_start[b], contact_block_start[b + 1],
+                                           contact_nodes, velocity, velocity_previous)
             for j in range(fixed_nodes.shape[0]):
                 node = fixed_nodes[j]
                 velocity_previous[node, 0] = velocity[node, 0]
@@ -795,10 +804,8 @@ def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild, first_is_n
                 first = b * BLOCK
                 last = min(first + BLOCK, n_nodes)
                 if keep_contact_previous:
-                    for j in range(contact_block_start[b], contact_block_start[b + 1]):
-                        node = contact_nodes[j]
-                        velocity_previous[node, 0] = velocity[node, 0]
-                        velocity_previous[node, 1] = velocity[node, 1]
+                    _keep_contact_previous(contact_block_start[b], contact_block_start[b + 1],
+                                           contact_nodes, velocity, velocity_previous)
                 _undamped_velocity_update(first, last, dt, flat_velocity,
                                           flat_velocity_previous, mass, flat_applied_force,
                                           has_applied_force, flat_contact_force,
