@@ -527,6 +527,60 @@ def test_kernel_in_prange_loop_matches_serial_bit_for_bit():
         np.testing.assert_array_equal(energy[n_threads], serial_energy)
 
 
+
+@njit
+def _cohesive_forces_in_blocks(block, step, position, velocity, nodes, weight, kn0, ks0, p0,
+                               p1, p2, p3, p4, p5, p6, p7, p8, p9, s, damping_energy, dt):
+    # serial calls of the kernel on consecutive blocks of ``block`` CIEs
+    n_cie = nodes.shape[0]
+    changed = 0
+    for first in range(0, n_cie, block):
+        changed += _cie_forces(first, min(first + block, n_cie), step, position, velocity, nodes,
+                               weight, kn0, ks0, p0, p1, p2, p3, p4, p5, p6, p7, p8, p9, s[0],
+                               s[1], s[2], s[3], s[4], s[5], s[6], s[7], s[8], s[9], s[10],
+                               s[11], s[12], s[13], s[14], s[15], s[16], damping_energy, dt,
+                               s[17], True)
+    return changed
+
+
+def test_block_of_mixed_cies_equals_one_call_per_cie():
+    """The kernel works a block in passes (frames; released and fast-path CIEs; the general
+    path for the rest): a block holding all kinds at once gives the bits and the count of
+    changed CIEs of one call per CIE."""
+    rng = np.random.default_rng(5)
+    n_cie = 48
+    position, velocity, nodes, weight, kn0, ks0 = random_elastic_mesh(rng, n_cie)
+    law = make_law(damping_beta=1e-7)
+    states = {block: CohesiveState.empty(n_cie) for block in (1, n_cie)}
+    energies = {block: np.zeros(n_cie) for block in states}
+    b_nodes = nodes[:, 2:].ravel()
+    direction = rng.standard_normal((b_nodes.size, 2))
+    direction /= np.linalg.norm(direction, axis=1)[:, None]
+    for state in states.values():
+        state.cie_released[::7] = 2  # handed to contact before these steps
+    kinds = set()
+    for step in range(30):
+        x = position.copy()
+        # half the CIEs stay below initiation (fast path), the others are driven to failure
+        x[b_nodes] += 1e-8 * step ** 2 * direction * (np.arange(b_nodes.size) % 2)[:, None]
+        changed = {block: _cohesive_forces_in_blocks(block, step, x, velocity, nodes, weight,
+                                                     kn0, ks0, *law.kernel_arguments(),
+                                                     state_arrays(state), energies[block], 1e-7)
+                   for block, state in states.items()}
+        assert changed[1] == changed[n_cie], step
+        st = states[n_cie]
+        intact = (st.point_initiated == 0).all(axis=1) & (st.cie_released == 0)
+        kinds |= {("released", bool((st.cie_released != 0).any())),
+                  ("intact", bool(intact.any())),
+                  ("initiated", bool((st.point_initiated == 1).any()))}
+    assert {("released", True), ("intact", True), ("initiated", True)} <= kinds
+    assert np.any(states[n_cie].point_damage > 0)
+    for name in states[1].__dataclass_fields__:
+        np.testing.assert_array_equal(getattr(states[n_cie], name), getattr(states[1], name),
+                                      err_msg=name)
+    np.testing.assert_array_equal(energies[n_cie], energies[1])
+
+
 def test_wrappers_check_arguments():
     reference, nodes, weight = single_cie()
     law, state = make_law(), CohesiveState.empty(1)
