@@ -398,15 +398,20 @@ def _cie_forces(first, last, step, position, velocity, cie_nodes, cie_weight, kn
     # kernel, the same values.
     #
     # Three passes over the block, each CIE's work the same as in one (the same values, bit for
-    # bit): (1) the mid-line frames; (2) the forces of the released CIEs and of those the fast
-    # path below takes (most CIEs, most steps), listing the others; (3) the general path for
-    # those. The frame ends in a square root and a division in series, tens of cycles of
-    # latency that every later operation of the CIE waits for; in one long loop body the
-    # processor cannot look far enough ahead to overlap them with the next CIEs, in a loop of
-    # their own it can. (A function for the frame, even an inlined one, lost the gain.) 1.2x
-    # on the kernel, 1.08x on the breakable step (1 thread, 1200 quads).
+    # bit): (1) the kinematics: the mid-line frame, and the differences of position and of
+    # velocity across each node pair, read from the node arrays; (2) the forces of the
+    # released CIEs and of those the fast path below takes (most CIEs, most steps), listing the
+    # others; (3) the general path for those. The frame ends in a square root and a division in
+    # series, tens of cycles of latency that every later operation of the CIE waits for, as it
+    # waits for the loads of its nodes; in one long loop body the processor cannot look far
+    # enough ahead to overlap them with the next CIEs, in a short loop of their own it can. (A
+    # function for the frame, even an inlined one, lost the gain.) 1.2x on the kernel, 1.08x
+    # (frames only) and 1.02x more (the differences too) on the breakable step, 1 thread, 1200
+    # quads.
     offset = np.uint64(first)
-    frame = np.empty((max(last - first, 0), 2))
+    # per CIE: tx, ty, then (x_b - x_a, y_b - y_a) of the pairs (a0, b0) and (a1, b1), then the
+    # same of the velocities
+    kinematics = np.empty((max(last - first, 0), 10))
     for c in range(np.uint64(first), np.uint64(last)):
         if cie_released[c] != 0:
             continue
@@ -428,8 +433,17 @@ def _cie_forces(first, last, step, position, velocity, cie_nodes, cie_weight, kn
                 mx = 1.0
                 my = 0.0
                 length = 1.0
-        frame[c - offset, 0] = mx / length
-        frame[c - offset, 1] = my / length
+        row = c - offset
+        kinematics[row, 0] = mx / length
+        kinematics[row, 1] = my / length
+        kinematics[row, 2] = position[b0, 0] - position[a0, 0]
+        kinematics[row, 3] = position[b0, 1] - position[a0, 1]
+        kinematics[row, 4] = position[b1, 0] - position[a1, 0]
+        kinematics[row, 5] = position[b1, 1] - position[a1, 1]
+        kinematics[row, 6] = velocity[b0, 0] - velocity[a0, 0]
+        kinematics[row, 7] = velocity[b0, 1] - velocity[a0, 1]
+        kinematics[row, 8] = velocity[b1, 0] - velocity[a1, 0]
+        kinematics[row, 9] = velocity[b1, 1] - velocity[a1, 1]
     general = np.empty(max(last - first, 0), dtype=np.uint64)
     n_general = 0
     for c in range(np.uint64(first), np.uint64(last)):
@@ -448,13 +462,9 @@ def _cie_forces(first, last, step, position, velocity, cie_nodes, cie_weight, kn
         reference_length = 2.0 * weight
         k_n = kn0[c]
         k_s = ks0[c]
-        a0 = np.uint64(cie_nodes[c, 0])
-        a1 = np.uint64(cie_nodes[c, 1])
-        b1 = np.uint64(cie_nodes[c, 2])
-        b0 = np.uint64(cie_nodes[c, 3])
-
-        tx = frame[c - offset, 0]
-        ty = frame[c - offset, 1]
+        row = c - offset
+        tx = kinematics[row, 0]
+        ty = kinematics[row, 1]
         nx = ty
         ny = -tx
 
@@ -465,10 +475,10 @@ def _cie_forces(first, last, step, position, velocity, cie_nodes, cie_weight, kn
         # as the general path, bit for bit). No such CIE changes the contact surfaces.
         if (point_initiated[c, 0] == 0 and point_initiated[c, 1] == 0
                 and point_released[c, 0] == 0 and point_released[c, 1] == 0):
-            dx0 = position[b0, 0] - position[a0, 0]
-            dy0 = position[b0, 1] - position[a0, 1]
-            dx1 = position[b1, 0] - position[a1, 0]
-            dy1 = position[b1, 1] - position[a1, 1]
+            dx0 = kinematics[row, 2]
+            dy0 = kinematics[row, 3]
+            dx1 = kinematics[row, 4]
+            dy1 = kinematics[row, 5]
             dn0 = dx0 * nx + dy0 * ny
             ds0 = dx0 * tx + dy0 * ty
             dn1 = dx1 * nx + dy1 * ny
@@ -477,10 +487,10 @@ def _cie_forces(first, last, step, position, velocity, cie_nodes, cie_weight, kn
                                    tan_friction_angle)[0] < 0.0
                     and _initiation_excess(dn1, ds1, k_n, k_s, tensile_strength, cohesion,
                                            tan_friction_angle)[0] < 0.0):
-                vx0 = velocity[b0, 0] - velocity[a0, 0]
-                vy0 = velocity[b0, 1] - velocity[a0, 1]
-                vx1 = velocity[b1, 0] - velocity[a1, 0]
-                vy1 = velocity[b1, 1] - velocity[a1, 1]
+                vx0 = kinematics[row, 6]
+                vy0 = kinematics[row, 7]
+                vx1 = kinematics[row, 8]
+                vy1 = kinematics[row, 9]
                 rn0 = vx0 * nx + vy0 * ny
                 rs0 = vx0 * tx + vy0 * ty
                 rn1 = vx1 * nx + vy1 * ny
@@ -537,13 +547,9 @@ def _cie_forces(first, last, step, position, velocity, cie_nodes, cie_weight, kn
         reference_length = 2.0 * weight
         k_n = kn0[c]
         k_s = ks0[c]
-        a0 = np.uint64(cie_nodes[c, 0])
-        a1 = np.uint64(cie_nodes[c, 1])
-        b1 = np.uint64(cie_nodes[c, 2])
-        b0 = np.uint64(cie_nodes[c, 3])
-
-        tx = frame[c - offset, 0]
-        ty = frame[c - offset, 1]
+        row = c - offset
+        tx = kinematics[row, 0]
+        ty = kinematics[row, 1]
         nx = ty
         ny = -tx
 
@@ -569,14 +575,8 @@ def _cie_forces(first, last, step, position, velocity, cie_nodes, cie_weight, kn
         force_y1 = 0.0
         any_point_released = point_released[c, 0] != 0 or point_released[c, 1] != 0
         for k in range(2):
-            if k == 0:
-                node_a = a0
-                node_b = b0
-            else:
-                node_a = a1
-                node_b = b1
-            dx = position[node_b, 0] - position[node_a, 0]
-            dy = position[node_b, 1] - position[node_a, 1]
+            dx = kinematics[row, 2 + 2 * k]
+            dy = kinematics[row, 3 + 2 * k]
             delta_n = dx * nx + dy * ny
             delta_s = dx * tx + dy * ty
             if point_released[c, k] != 0:
@@ -584,8 +584,8 @@ def _cie_forces(first, last, step, position, velocity, cie_nodes, cie_weight, kn
                 point_separation[c, k, 0] = delta_n
                 point_separation[c, k, 1] = delta_s
                 continue
-            vx = velocity[node_b, 0] - velocity[node_a, 0]
-            vy = velocity[node_b, 1] - velocity[node_a, 1]
+            vx = kinematics[row, 6 + 2 * k]
+            vy = kinematics[row, 7 + 2 * k]
             rate_n = vx * nx + vy * ny
             rate_s = vx * tx + vy * ty
 
