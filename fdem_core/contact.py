@@ -434,6 +434,24 @@ def _segment_contacts(first, last, dt, position, velocity, mass, contact_nodes,
     ``kn g^2 / 2`` it never stored, nor lets it in further. The offset only shrinks afterwards,
     with the depth, so the contact is an ordinary one once the node has backed out.
     """
+    # Pass 0, over every candidate pair of the block first: the projection of the slave node on
+    # the segment's line. Its square root and divisions, and the loads of the segment's nodes
+    # (a cache miss each in a large model), overlap across pairs in this short loop; in the
+    # long per-node loop below they held up every later operation of the node.
+    for i in range(first, last):
+        node = contact_nodes[i]
+        for p in range(pair_start[i], pair_start[i + 1]):
+            a = pair_segment[p, 0]
+            b = pair_segment[p, 1]
+            ex = position[b, 0] - position[a, 0]
+            ey = position[b, 1] - position[a, 1]
+            length = np.sqrt(ex * ex + ey * ey)
+            tx = ex / length
+            ty = ey / length
+            rx = position[node, 0] - position[a, 0]
+            ry = position[node, 1] - position[a, 1]
+            pair_xi[p] = (rx * tx + ry * ty) / length
+            pair_gap[p] = rx * ty - ry * tx  # normal (ty, -tx): outward of the master element
     for i in range(first, last):
         start = pair_start[i]
         stop = pair_start[i + 1]
@@ -442,21 +460,10 @@ def _segment_contacts(first, last, dt, position, velocity, mass, contact_nodes,
         node = contact_nodes[i]
         xs = position[node, 0]
         ys = position[node, 1]
-        # Pass 1: geometry of every candidate.
+        # Pass 1: which candidates the node penetrates.
         any_penetrating = False
         any_history = False
         for p in range(start, stop):
-            a = pair_segment[p, 0]
-            b = pair_segment[p, 1]
-            ex = position[b, 0] - position[a, 0]
-            ey = position[b, 1] - position[a, 1]
-            length = np.sqrt(ex * ex + ey * ey)
-            tx = ex / length
-            ty = ey / length
-            rx = xs - position[a, 0]
-            ry = ys - position[a, 1]
-            pair_xi[p] = (rx * tx + ry * ty) / length
-            pair_gap[p] = rx * ty - ry * tx  # normal (ty, -tx): outward of the master element
             # In contact with the face when inside the master body there (and not deeper than
             # half the element's size): behind the face's line is not enough, since near a corner a
             # node outside the master element can lie behind the extension of an edge. Inside the
