@@ -331,6 +331,14 @@ def _changes_surfaces(c, step, cie_failure_step, cie_released, point_released):
 
 
 @njit(cache=True)
+def _cie_row(c, offset, cie_weight, kn0, ks0, kinematics):
+    """What both force passes of :func:`_cie_forces` read of CIE ``c`` first: its weight (m),
+    stiffnesses (Pa/m), row ``c - offset`` of the block's kinematics table and its tangent."""
+    row = c - offset
+    return cie_weight[c], kn0[c], ks0[c], row, kinematics[row, 0], kinematics[row, 1]
+
+
+@njit(cache=True)
 def _cie_forces(first, last, step, position, velocity, cie_nodes, cie_weight, kn0, ks0,
                 tensile_strength, cohesion, tan_friction_angle, fracture_energy_1,
                 fracture_energy_2, mixed_law, mixed_exponent, friction, damping_beta,
@@ -458,13 +466,7 @@ def _cie_forces(first, last, step, position, velocity, cie_nodes, cie_weight, kn
                                            point_released)
             continue
 
-        weight = cie_weight[c]
-        reference_length = 2.0 * weight
-        k_n = kn0[c]
-        k_s = ks0[c]
-        row = c - offset
-        tx = kinematics[row, 0]
-        ty = kinematics[row, 1]
+        weight, k_n, k_s, row, tx, ty = _cie_row(c, offset, cie_weight, kn0, ks0, kinematics)
         nx = ty
         ny = -tx
 
@@ -543,15 +545,10 @@ def _cie_forces(first, last, step, position, velocity, cie_nodes, cie_weight, kn
 
     for g in range(n_general):
         c = general[g]
-        weight = cie_weight[c]
-        reference_length = 2.0 * weight
-        k_n = kn0[c]
-        k_s = ks0[c]
-        row = c - offset
-        tx = kinematics[row, 0]
-        ty = kinematics[row, 1]
+        weight, k_n, k_s, row, tx, ty = _cie_row(c, offset, cie_weight, kn0, ks0, kinematics)
         nx = ty
         ny = -tx
+        reference_length = 2.0 * weight
 
         # Per point k (two scalars each, not an array per CIE): stored energy
         # before and after the step, work at the old traction, fracture and friction increments,
