@@ -45,9 +45,9 @@ from numba import njit, prange
 from .bulk import _quad_forces
 from .cohesive import _cie_forces
 from .contact import _build_candidates, _segment_contacts, _wall_contacts
-from .solver import (BLOCK, _add_wall_forces, _clear_contact_forces, _contact_node_bookkeeping,
-                     _dashpot_works, _gathered_forces, _scatter_pair_forces,
-                     _undamped_velocity_update, _wall_totals)
+from .solver import (BLOCK, _clear_contact_forces, _contact_node_bookkeeping, _dashpot_works,
+                     _gathered_forces, _scatter_pair_forces, _undamped_velocity_update,
+                     _wall_forces_on_nodes)
 
 __all__ = ["phase_times"]
 
@@ -160,11 +160,8 @@ def _contact_bookkeeping_phase(repeats, contact_nodes, contact_force, pair_start
         _scatter_pair_forces(pair_count, contact_nodes, pair_node, pair_segment, pair_xi,
                              pair_state, pair_force, contact_force)
         if wall_force.shape[0] > 0:
-            for b in prange((n_contact + BLOCK - 1) // BLOCK):
-                _add_wall_forces(b * BLOCK, min(b * BLOCK + BLOCK, n_contact), contact_nodes,
-                                 wall_node_state, wall_ft_old, wall_ft_new, wall_node_force,
-                                 contact_force)
-            _wall_totals(wall_node_state, wall_node_force, wall_force)
+            _wall_forces_on_nodes(contact_nodes, wall_node_state, wall_ft_old, wall_ft_new,
+                                  wall_node_force, contact_force, wall_force)
 
 
 def _dashpot_phase(repeats, *args):

@@ -491,6 +491,20 @@ def _wall_totals(wall_node_state, wall_node_force, wall_force):
 
 
 @njit(parallel=True, cache=True)
+def _wall_forces_on_nodes(contact_nodes, wall_node_state, wall_ft_old, wall_ft_new,
+                          wall_node_force, contact_force, wall_force):
+    """The wall step after the contact kernels: every contact node's wall forces added to its
+    contact force (:func:`_add_wall_forces`, in parallel over blocks of contact nodes), then
+    subtracted from ``wall_force`` (:func:`_wall_totals`, serial)."""
+    n_contact = contact_nodes.shape[0]
+    for b in prange((n_contact + BLOCK - 1) // BLOCK):
+        _add_wall_forces(b * BLOCK, min(b * BLOCK + BLOCK, n_contact), contact_nodes,
+                         wall_node_state, wall_ft_old, wall_ft_new, wall_node_force,
+                         contact_force)
+    _wall_totals(wall_node_state, wall_node_force, wall_force)
+
+
+@njit(parallel=True, cache=True)
 def _dashpot_works(dt, position, velocity, velocity_previous, contact_nodes, pair_start,
                    pair_segment, pair_xi, pair_state, pair_dashpot_force, pair_dissipation,
                    wall_normal, wall_velocity, wall_displacement_step, wall_node_dashpot_force,
@@ -730,14 +744,11 @@ def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild, first_is_n
             wall_force[w, 1] = 0.0
         # Contact nodes are distinct, so each iteration owns its node's contact force; the
         # additions per node keep their order (pairs above, then walls in order). (Without
-        # walls there is nothing to add, nor any wall state to look at.)
+        # walls there is nothing to add, nor any wall state to look at.) The wall totals are
+        # sums over the nodes: serial, in node order.
         if n_walls > 0:
-            for b in prange((n_contact + BLOCK - 1) // BLOCK):
-                _add_wall_forces(b * BLOCK, min(b * BLOCK + BLOCK, n_contact), contact_nodes,
-                                 wall_node_state, wall_ft_old, wall_ft_new, wall_node_force,
-                                 contact_force)
-            # The wall totals are sums over the nodes: serial, in node order.
-            _wall_totals(wall_node_state, wall_node_force, wall_force)
+            _wall_forces_on_nodes(contact_nodes, wall_node_state, wall_ft_old, wall_ft_new,
+                                  wall_node_force, contact_force, wall_force)
         had_contact = any_contact
         # 5. External work (trapezoidal in time): walls push with -wall_force.
         if k > 0 or first_is_new:
