@@ -145,6 +145,122 @@ def _hourglass_stiffness(shape_gradient, element_area, lame_lambda, shear_modulu
                   * element_area[e] * grad_sq)
 
 
+@njit(cache=True, inline="always")
+def _quad_element(i, first, damped, record, damping_beta, dt, nodes, flat_position, flat_velocity,
+                  gradient, hourglass, force, block_lambda, block_mu, block_area,
+                  block_hourglass_stiffness, block_damping_energy, element_stress,
+                  element_strain_energy, element_damping_power):
+    """Element ``first + i`` of :func:`_quad_forces` (its block's flat views and row ``i``).
+
+    ``damped`` (a constant where it is inlined): compute the damping stress, power and energy.
+    """
+    e = first + i
+    element_lambda = block_lambda[i]
+    element_mu = block_mu[i]
+    area = block_area[i]
+    # offsets of the corners' x in the flat position and velocity arrays
+    n0 = 2 * nodes[4 * i]
+    n1 = 2 * nodes[4 * i + 1]
+    n2 = 2 * nodes[4 * i + 2]
+    n3 = 2 * nodes[4 * i + 3]
+    b00 = gradient[8 * i]
+    b01 = gradient[8 * i + 1]
+    b10 = gradient[8 * i + 2]
+    b11 = gradient[8 * i + 3]
+    b20 = gradient[8 * i + 4]
+    b21 = gradient[8 * i + 5]
+    b30 = gradient[8 * i + 6]
+    b31 = gradient[8 * i + 7]
+    g0 = hourglass[4 * i]
+    g1 = hourglass[4 * i + 1]
+    g2 = hourglass[4 * i + 2]
+    g3 = hourglass[4 * i + 3]
+
+    # Positions and velocities relative to corner 0. Since sum_a B_a = 0 and
+    # sum_a gamma_a = 0, F = sum_a x_a B_a is the sum over corners 1-3 of these, without the
+    # cancellation of large absolute coordinates (corner 0 adds exactly nothing).
+    dx1, dy1, dx2, dy2, dx3, dy3 = _relative_to_corner_0(flat_position, n0, n1, n2, n3)
+    # deformation gradient F, hourglass modes q
+    f00, f01, f10, f11 = _corner_sum(dx1, dy1, dx2, dy2, dx3, dy3,
+                                     b10, b11, b20, b21, b30, b31)
+    q0, _, q1, _ = _corner_sum(dx1, dy1, dx2, dy2, dx3, dy3, g1, g1, g2, g2, g3, g3)
+    two_mu = 2.0 * element_mu
+    k_hg = block_hourglass_stiffness[i]
+    if damped:
+        dvx1, dvy1, dvx2, dvy2, dvx3, dvy3 = _relative_to_corner_0(flat_velocity, n0, n1,
+                                                                   n2, n3)
+        # their rates Fdot, qdot
+        fd00, fd01, fd10, fd11 = _corner_sum(dvx1, dvy1, dvx2, dvy2, dvx3, dvy3,
+                                             b10, b11, b20, b21, b30, b31)
+        qd0, _, qd1, _ = _corner_sum(dvx1, dvy1, dvx2, dvy2, dvx3, dvy3,
+                                     g1, g1, g2, g2, g3, g3)
+        # Green strain rate Edot = sym(F^T Fdot), the damping stress S_d and its P = F S_d
+        ed00 = f00 * fd00 + f10 * fd10
+        ed11 = f01 * fd01 + f11 * fd11
+        ed01 = 0.5 * (f00 * fd01 + f10 * fd11 + fd00 * f01 + fd10 * f11)
+        trace_ed = ed00 + ed11
+        sd00 = damping_beta * (element_lambda * trace_ed + two_mu * ed00)
+        sd11 = damping_beta * (element_lambda * trace_ed + two_mu * ed11)
+        sd01 = damping_beta * (two_mu * ed01)
+        pd00 = f00 * sd00 + f01 * sd01
+        pd01 = f00 * sd01 + f01 * sd11
+        pd10 = f10 * sd00 + f11 * sd01
+        pd11 = f10 * sd01 + f11 * sd11
+        hg0 = k_hg * (q0 + damping_beta * qd0)
+        hg1 = k_hg * (q1 + damping_beta * qd1)
+        # sum_a f_damp_a . v_a, in closed form: A0 S_d : Edot + beta k_hg |qdot|^2. The
+        # closed form is non-negative by construction for a positive-definite elasticity
+        # tensor.
+        damping_power = (area * (sd00 * ed00 + sd11 * ed11 + 2.0 * sd01 * ed01)
+                         + damping_beta * k_hg * (qd0 * qd0 + qd1 * qd1))
+    else:
+        pd00 = pd01 = pd10 = pd11 = 0.0
+        hg0 = k_hg * q0
+        hg1 = k_hg * q1
+        damping_power = 0.0
+
+    # Green strain (symmetric; E_zz = 0 in plane strain).
+    e00 = 0.5 * (f00 * f00 + f10 * f10 - 1.0)
+    e11 = 0.5 * (f01 * f01 + f11 * f11 - 1.0)
+    e01 = 0.5 * (f00 * f01 + f10 * f11)
+    trace_e = e00 + e11
+    s00 = element_lambda * trace_e + two_mu * e00
+    s11 = element_lambda * trace_e + two_mu * e11
+    s01 = two_mu * e01
+    # First Piola-Kirchhoff stress of the elastic part, P = F S, and of both
+    p00 = f00 * s00 + f01 * s01
+    p01 = f00 * s01 + f01 * s11
+    p10 = f10 * s00 + f11 * s01
+    p11 = f10 * s01 + f11 * s11
+    pt00 = p00 + pd00
+    pt01 = p01 + pd01
+    pt10 = p10 + pd10
+    pt11 = p11 + pd11
+    force[8 * i] = area * (pt00 * b00 + pt01 * b01) + hg0 * g0
+    force[8 * i + 1] = area * (pt10 * b00 + pt11 * b01) + hg1 * g0
+    force[8 * i + 2] = area * (pt00 * b10 + pt01 * b11) + hg0 * g1
+    force[8 * i + 3] = area * (pt10 * b10 + pt11 * b11) + hg1 * g1
+    force[8 * i + 4] = area * (pt00 * b20 + pt01 * b21) + hg0 * g2
+    force[8 * i + 5] = area * (pt10 * b20 + pt11 * b21) + hg1 * g2
+    force[8 * i + 6] = area * (pt00 * b30 + pt01 * b31) + hg0 * g3
+    force[8 * i + 7] = area * (pt10 * b30 + pt11 * b31) + hg1 * g3
+
+    if record:
+        # Cauchy stress of the elastic part, sigma = P F^T / det F.
+        inv_det = 1.0 / (f00 * f11 - f01 * f10)
+        element_stress[e, 0] = (p00 * f00 + p01 * f01) * inv_det
+        element_stress[e, 1] = (p10 * f10 + p11 * f11) * inv_det
+        element_stress[e, 2] = (p00 * f10 + p01 * f11) * inv_det
+        element_strain_energy[e] = (
+            0.5 * area * (s00 * e00 + s11 * e11 + 2.0 * s01 * e01)
+            + 0.5 * k_hg * (q0 * q0 + q1 * q1))
+
+    if damped:
+        block_damping_energy[i] += damping_power * dt
+    if record:
+        element_damping_power[e] = damping_power
+
+
 @njit(cache=True)
 def _quad_forces(first, last, position, velocity, element_nodes, shape_gradient, element_area,
                  hourglass_vector, lame_lambda, shear_modulus, hourglass_stiffness,
@@ -162,6 +278,9 @@ def _quad_forces(first, last, position, velocity, element_nodes, shape_gradient,
     step: 1.08-1.10x on this kernel). The time-step driver records only in the last step of a
     call, the only one whose stresses, energies and powers anyone reads, and so writes 40 bytes
     less per element in every other step (and skips the Cauchy stress).
+    Without damping (``damping_beta == 0``: damping kind 'local' or 'none') the velocities are
+    not read, the damping energy is left as it is and the damping power is 0; the forces are
+    those of the damped formulas at rest (1.5x as fast as them).
     Plain (not parallel) so that the driver can call it on blocks of elements inside its
     ``prange`` loop (one call per block: a call costs more than an element).
     """
@@ -184,104 +303,21 @@ def _quad_forces(first, last, position, velocity, element_nodes, shape_gradient,
     block_area = element_area[first:last]
     block_hourglass_stiffness = hourglass_stiffness[first:last]
     block_damping_energy = element_damping_energy[first:last]
-    for i in range(n_block):
-        e = first + i
-        element_lambda = block_lambda[i]
-        element_mu = block_mu[i]
-        area = block_area[i]
-        # offsets of the corners' x in the flat position and velocity arrays
-        n0 = 2 * nodes[4 * i]
-        n1 = 2 * nodes[4 * i + 1]
-        n2 = 2 * nodes[4 * i + 2]
-        n3 = 2 * nodes[4 * i + 3]
-        b00 = gradient[8 * i]
-        b01 = gradient[8 * i + 1]
-        b10 = gradient[8 * i + 2]
-        b11 = gradient[8 * i + 3]
-        b20 = gradient[8 * i + 4]
-        b21 = gradient[8 * i + 5]
-        b30 = gradient[8 * i + 6]
-        b31 = gradient[8 * i + 7]
-        g0 = hourglass[4 * i]
-        g1 = hourglass[4 * i + 1]
-        g2 = hourglass[4 * i + 2]
-        g3 = hourglass[4 * i + 3]
-
-        # Positions and velocities relative to corner 0. Since sum_a B_a = 0 and
-        # sum_a gamma_a = 0, F = sum_a x_a B_a is the sum over corners 1-3 of these, without the
-        # cancellation of large absolute coordinates (corner 0 adds exactly nothing).
-        dx1, dy1, dx2, dy2, dx3, dy3 = _relative_to_corner_0(flat_position, n0, n1, n2, n3)
-        dvx1, dvy1, dvx2, dvy2, dvx3, dvy3 = _relative_to_corner_0(flat_velocity, n0, n1, n2, n3)
-        # deformation gradient F, its rate Fdot, hourglass modes q, qdot
-        f00, f01, f10, f11 = _corner_sum(dx1, dy1, dx2, dy2, dx3, dy3,
-                                         b10, b11, b20, b21, b30, b31)
-        fd00, fd01, fd10, fd11 = _corner_sum(dvx1, dvy1, dvx2, dvy2, dvx3, dvy3,
-                                             b10, b11, b20, b21, b30, b31)
-        q0, _, q1, _ = _corner_sum(dx1, dy1, dx2, dy2, dx3, dy3, g1, g1, g2, g2, g3, g3)
-        qd0, _, qd1, _ = _corner_sum(dvx1, dvy1, dvx2, dvy2, dvx3, dvy3, g1, g1, g2, g2, g3, g3)
-
-        # Green strain (symmetric; E_zz = 0 in plane strain).
-        e00 = 0.5 * (f00 * f00 + f10 * f10 - 1.0)
-        e11 = 0.5 * (f01 * f01 + f11 * f11 - 1.0)
-        e01 = 0.5 * (f00 * f01 + f10 * f11)
-        # Green strain rate Edot = sym(F^T Fdot).
-        ed00 = f00 * fd00 + f10 * fd10
-        ed11 = f01 * fd01 + f11 * fd11
-        ed01 = 0.5 * (f00 * fd01 + f10 * fd11 + fd00 * f01 + fd10 * f11)
-
-        two_mu = 2.0 * element_mu
-        trace_e = e00 + e11
-        s00 = element_lambda * trace_e + two_mu * e00
-        s11 = element_lambda * trace_e + two_mu * e11
-        s01 = two_mu * e01
-        trace_ed = ed00 + ed11
-        sd00 = damping_beta * (element_lambda * trace_ed + two_mu * ed00)
-        sd11 = damping_beta * (element_lambda * trace_ed + two_mu * ed11)
-        sd01 = damping_beta * (two_mu * ed01)
-
-        # First Piola-Kirchhoff stress of the elastic and the damping parts, P = F S.
-        p00 = f00 * s00 + f01 * s01
-        p01 = f00 * s01 + f01 * s11
-        p10 = f10 * s00 + f11 * s01
-        p11 = f10 * s01 + f11 * s11
-        pd00 = f00 * sd00 + f01 * sd01
-        pd01 = f00 * sd01 + f01 * sd11
-        pd10 = f10 * sd00 + f11 * sd01
-        pd11 = f10 * sd01 + f11 * sd11
-        pt00 = p00 + pd00
-        pt01 = p01 + pd01
-        pt10 = p10 + pd10
-        pt11 = p11 + pd11
-
-        k_hg = block_hourglass_stiffness[i]
-        hg0 = k_hg * (q0 + damping_beta * qd0)
-        hg1 = k_hg * (q1 + damping_beta * qd1)
-        force[8 * i] = area * (pt00 * b00 + pt01 * b01) + hg0 * g0
-        force[8 * i + 1] = area * (pt10 * b00 + pt11 * b01) + hg1 * g0
-        force[8 * i + 2] = area * (pt00 * b10 + pt01 * b11) + hg0 * g1
-        force[8 * i + 3] = area * (pt10 * b10 + pt11 * b11) + hg1 * g1
-        force[8 * i + 4] = area * (pt00 * b20 + pt01 * b21) + hg0 * g2
-        force[8 * i + 5] = area * (pt10 * b20 + pt11 * b21) + hg1 * g2
-        force[8 * i + 6] = area * (pt00 * b30 + pt01 * b31) + hg0 * g3
-        force[8 * i + 7] = area * (pt10 * b30 + pt11 * b31) + hg1 * g3
-
-        if record:
-            # Cauchy stress of the elastic part, sigma = P F^T / det F.
-            inv_det = 1.0 / (f00 * f11 - f01 * f10)
-            element_stress[e, 0] = (p00 * f00 + p01 * f01) * inv_det
-            element_stress[e, 1] = (p10 * f10 + p11 * f11) * inv_det
-            element_stress[e, 2] = (p00 * f10 + p01 * f11) * inv_det
-            element_strain_energy[e] = (
-                0.5 * area * (s00 * e00 + s11 * e11 + 2.0 * s01 * e01)
-                + 0.5 * k_hg * (q0 * q0 + q1 * q1))
-
-        # sum_a f_damp_a . v_a, in closed form: A0 S_d : Edot + beta k_hg |qdot|^2. The closed form
-        # is non-negative by construction for a positive-definite elasticity tensor.
-        damping_power = (area * (sd00 * ed00 + sd11 * ed11 + 2.0 * sd01 * ed01)
-                         + damping_beta * k_hg * (qd0 * qd0 + qd1 * qd1))
-        block_damping_energy[i] += damping_power * dt
-        if record:
-            element_damping_power[e] = damping_power
+    # Two loops, one per value of ``damped``: the element inlined with a constant flag has no
+    # branch in it. (A test of the flag inside one loop cost the damped elements 1.07-1.14x:
+    # the compiler did not split the loop by it.)
+    if damping_beta != 0.0:
+        for i in range(n_block):
+            _quad_element(i, first, True, record, damping_beta, dt, nodes, flat_position,
+                          flat_velocity, gradient, hourglass, force, block_lambda, block_mu,
+                          block_area, block_hourglass_stiffness, block_damping_energy,
+                          element_stress, element_strain_energy, element_damping_power)
+    else:
+        for i in range(n_block):
+            _quad_element(i, first, False, record, damping_beta, dt, nodes, flat_position,
+                          flat_velocity, gradient, hourglass, force, block_lambda, block_mu,
+                          block_area, block_hourglass_stiffness, block_damping_energy,
+                          element_stress, element_strain_energy, element_damping_power)
 
 
 @njit(cache=True)

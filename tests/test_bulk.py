@@ -217,6 +217,45 @@ def test_kernel_in_prange_driver_is_bit_identical_to_serial():
     assert np.array_equal(damping_energy, 0.5 + serial[3] * dt)
 
 
+def test_undamped_kernel_ignores_velocity_and_books_no_damping():
+    """Without damping the kernel skips the velocities: the same forces, stresses and energies
+    as the damped kernel at rest, bit for bit, no damping power, and the damping energy left as
+    it was (and, with damping, the velocities do change the forces)."""
+    rng = np.random.default_rng(21)
+    X, elements, h = structured_mesh(5, 1.0e-2, jitter=0.2, rng=rng)
+    geometry = bulk_geometry(X, elements)
+    A = rotation(0.7) @ (np.eye(2) + rng.uniform(-0.05, 0.05, (2, 2)))
+    x = X @ A.T + rng.uniform(-0.05 * h, 0.05 * h, X.shape)
+    v = rng.normal(size=X.shape)
+    m = len(elements)
+    lam = np.full(m, LAME_LAMBDA)
+    mu = np.full(m, SHEAR_MODULUS)
+    k_hg = np.empty(m)
+    _hourglass_stiffness(geometry[0], geometry[1], lam, mu, 0.7, k_hg)
+
+    def kernel(velocity, beta):
+        out = (np.empty((m, 4, 2)), np.empty((m, 3)), np.empty(m), np.full(m, np.nan))
+        damping_energy = np.full(m, 0.5)
+        _quad_forces(0, m, x, velocity, elements, *geometry, lam, mu, k_hg, beta, *out,
+                     damping_energy, 1e-7, True)
+        return out, damping_energy
+
+    (force, stress, energy, power), damping_energy = kernel(v, 0.0)
+    (force_rest, stress_rest, energy_rest, _), _ = kernel(np.zeros_like(v), 1e-6)
+    (force_damped, _, _, power_damped), _ = kernel(v, 1e-6)
+    assert np.abs(force).max() > 1e3  # deformed: not a trivial case
+    np.testing.assert_array_equal(force, force_rest)
+    np.testing.assert_array_equal(stress, stress_rest)
+    np.testing.assert_array_equal(energy, energy_rest)
+    np.testing.assert_array_equal(power, 0.0)
+    np.testing.assert_array_equal(damping_energy, 0.5)
+    assert np.all(power_damped > 0.0) and not np.array_equal(force_damped, force)
+    # and the undamped elements equal the reference of the formulas with beta = 0
+    ref = np.array([reference_element(X[c], x[c], v[c], LAME_LAMBDA, SHEAR_MODULUS, 0.7, 0.0)[0]
+                    for c in elements])
+    np.testing.assert_allclose(force, ref, rtol=0, atol=1e-10 * np.abs(ref).max())
+
+
 # --------------------------------------------------------------------------------------------
 # 2. Patch test
 # --------------------------------------------------------------------------------------------

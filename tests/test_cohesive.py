@@ -581,6 +581,47 @@ def test_block_of_mixed_cies_equals_one_call_per_cie():
     np.testing.assert_array_equal(energies[n_cie], energies[1])
 
 
+def test_undamped_kernel_ignores_velocity():
+    """Without damping the kernel takes the separation rates as 0 (the intact CIEs do not read
+    the velocities): the state of the damped kernel at rest, bit for bit, through initiation,
+    softening and failure, with no damping power or energy."""
+    rng = np.random.default_rng(7)
+    n_cie = 48
+    position, velocity, nodes, weight, kn0, ks0 = random_elastic_mesh(rng, n_cie)
+    b_nodes = nodes[:, 2:].ravel()
+    direction = rng.standard_normal((b_nodes.size, 2))
+    direction /= np.linalg.norm(direction, axis=1)[:, None]
+    runs = {"undamped": (make_law(), velocity), "at rest": (make_law(damping_beta=1e-7),
+                                                             np.zeros_like(velocity))}
+    states = {name: CohesiveState.empty(n_cie) for name in runs}
+    energies = {name: np.zeros(n_cie) for name in runs}
+    for step in range(60):
+        x = position.copy()
+        # half the CIEs stay below initiation (fast path), the others are driven to failure
+        x[b_nodes] += 1e-8 * step ** 2 * direction * np.repeat(np.arange(n_cie) % 2, 2)[:, None]
+        for name, (law, v) in runs.items():
+            _cohesive_forces_in_blocks(16, step, x, v, nodes, weight, kn0, ks0,
+                                       *law.kernel_arguments(), state_arrays(states[name]),
+                                       energies[name], 1e-7)
+    undamped = states["undamped"]
+    assert np.any(undamped.cie_failure_step >= 0)
+    assert np.any((undamped.point_initiated == 0).all(axis=1))
+    assert np.abs(undamped.cie_force).max() > 0
+    for name in undamped.__dataclass_fields__:
+        np.testing.assert_array_equal(getattr(undamped, name), getattr(states["at rest"], name),
+                                      err_msg=name)
+    np.testing.assert_array_equal(undamped.cie_damping_power, 0.0)
+    np.testing.assert_array_equal(energies["undamped"], 0.0)
+    # with damping, the same velocities do change the forces
+    damped = CohesiveState.empty(n_cie)
+    cohesive_forces(position, velocity, nodes, weight, kn0, ks0, make_law(damping_beta=1e-7),
+                    damped, 0)
+    undamped_now = CohesiveState.empty(n_cie)
+    cohesive_forces(position, velocity, nodes, weight, kn0, ks0, make_law(), undamped_now, 0)
+    assert np.all(damped.cie_damping_power > 0)
+    assert not np.array_equal(damped.cie_force, undamped_now.cie_force)
+
+
 def test_wrappers_check_arguments():
     reference, nodes, weight = single_cie()
     law, state = make_law(), CohesiveState.empty(1)
