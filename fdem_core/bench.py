@@ -9,6 +9,11 @@ Three cases, each on a square packing of equal discs (about ``n_quads`` quads in
 ``breakable``
     The same mesh with a CIE on every internal edge (:func:`insert_cohesive_elements`), the
     same velocity field, no contact: bulk plus CIEs. This is also the mesh given to Akantu.
+
+The contact-free cases use the default stiffness-proportional damping of bulk elements and CIEs.
+Akantu runs its model undamped, so the Akantu comparison times our breakable model without
+damping (the same physics, the ratio the target is judged on) and, in the same turns, with the
+default damping (:func:`akantu_comparison`).
 ``biaxial``
     The breakable discs packed touching and pressed into each other by a small overlap (0.2 %
     of the diameter), between rigid platens (the top one moving down) and two lateral walls
@@ -36,7 +41,7 @@ import numpy as np
 
 from .mesh import combine_meshes, insert_cohesive_elements
 from .meshing import mesh_disc
-from .parameters import CohesiveParameters, Material
+from .parameters import CohesiveParameters, Material, SolverParameters
 from .simulation import Simulation
 
 __all__ = ["CASES", "DEFAULT_SIZES", "benchmark_breakable_packing", "build_case", "cpu_model",
@@ -66,6 +71,10 @@ _CONFINING_PRESSURE = 1e6  # Pa
 _PLATEN_SPEED = 0.5  # m/s
 _BIAXIAL_WARMUP = 200  # steps: past the first failures, into sustained contact and fracture
 _FREE_WARMUP = 10
+#: Busy wait (s) before each timed turn of the Akantu comparison, in the process that runs it
+#: (bench_akantu.spin): after waiting for the other code's turn, a turn's first ~50 ms of steps
+#: ran 1.4-1.6x slower; our turns (~10x shorter than Akantu's) lost 6-15 % to it.
+_TURN_SPIN_SECONDS = 0.1
 
 
 def cpu_model() -> str:
@@ -143,8 +152,17 @@ def disc_packing(n_quads: int, diameter: float = 0.015, elements_per_diameter: i
     return combine_meshes(parts), per_row * pitch, per_row * pitch
 
 
-def build_case(case: str, n_quads: int):
+def build_case(case: str, n_quads: int, damping_kind: str = "stiffness"):
     """The model of one benchmark case, before its first step.
+
+    Parameters
+    ----------
+    case : str
+        One of :data:`CASES`.
+    n_quads : int
+        Approximate number of quads.
+    damping_kind : {'stiffness', 'local', 'none'}
+        Numerical damping of the model (:class:`SolverParameters`; default coefficient).
 
     Returns
     -------
@@ -157,18 +175,19 @@ def build_case(case: str, n_quads: int):
         raise ValueError(f"case must be one of {CASES}, got {case!r}")
     start = time.perf_counter()
     material = Material()
+    solver = SolverParameters(damping_kind=damping_kind)
     extra = {}
     if case in ("unbreakable", "breakable"):
         mesh, width, height = disc_packing(n_quads)
         model_mesh = mesh if case == "unbreakable" else insert_cohesive_elements(mesh)
-        sim = Simulation(model_mesh, material)
+        sim = Simulation(model_mesh, material, solver=solver)
         centre = np.array([0.5 * width, 0.5 * height])
         sim.velocity[:] = (sim.position - centre) @ _VELOCITY_GRADIENT.T
         extra.update(mesh=mesh, centre=centre, velocity_gradient=_VELOCITY_GRADIENT.copy())
     else:
         mesh, _, _ = disc_packing(n_quads, gap=-_BIAXIAL_OVERLAP)
         breakable = insert_cohesive_elements(mesh)
-        sim = Simulation(breakable, material)
+        sim = Simulation(breakable, material, solver=solver)
         low = breakable.reference_position.min(axis=0)
         high = breakable.reference_position.max(axis=0)
         sim.add_wall((0.0, low[1]), (0.0, 1.0))
@@ -495,10 +514,17 @@ def akantu_comparison(n_quads: int, steps: int | None = None,
                       chunks: int = 8) -> dict:
     """Akantu and us on the same breakable mesh, same steps, one thread each, taking turns.
 
-    Both models start from the same initial velocity field and run ``warmup`` untimed steps;
-    the timed steps are then run in ``chunks`` chunks, ours and Akantu's by turns (each code
-    first in every other chunk), so that on a shared machine, whose speed changes over seconds,
-    both are timed under the same load.
+    Akantu's model is undamped (elastic bulk, bilinear cohesive law), so ours is timed on the
+    same physics, without damping (``ours``, the ratio the target is judged on), and, in the
+    same turns, with our default stiffness-proportional damping of bulk and CIEs
+    (``ours_damped``, the ``breakable`` case of the throughput table), which adds work
+    Akantu does not do. All models start from the same initial velocity field and run
+    ``warmup`` untimed steps; the timed steps are then run in ``chunks`` chunks, the three
+    models by turns (ours before Akantu in every other chunk, after it in the others), so that
+    on a shared machine, whose speed changes over seconds, all are timed under the same load.
+    Each turn is timed after :data:`_TURN_SPIN_SECONDS` of busy waiting in the process that
+    runs it (:func:`fdem_core.bench_akantu.spin`). Akantu steps with the time step of the
+    undamped model.
 
     Parameters
     ----------
@@ -516,22 +542,24 @@ def akantu_comparison(n_quads: int, steps: int | None = None,
     -------
     dict
         ``available`` (False, with ``reason``, when Akantu cannot be imported); otherwise
-        ``ours`` and ``akantu`` figures (each with its ``element_steps_per_second`` and
-        ``element_steps_per_cpu_second`` over all its timed steps), ``ratio`` and
-        ``ratio_cpu`` (ours / Akantu), ``chunk_ratios`` (the same per chunk: each pair of
-        turns), the counts of quads and cohesive elements of each code and their quadrature
-        points, ``same_mesh``.
+        ``ours``, ``ours_damped`` and ``akantu`` figures (each with its
+        ``element_steps_per_second`` and ``element_steps_per_cpu_second`` over all its timed
+        steps), ``ratio`` and ``ratio_cpu`` (ours undamped / Akantu), ``chunk_ratios`` (the
+        same per chunk: each pair of turns), ``ratio_damped``, ``ratio_damped_cpu`` and
+        ``chunk_ratios_damped`` (the same for ours with damping), the counts of quads and
+        cohesive elements of each code and their quadrature points, ``same_mesh``.
     """
     import numba
 
-    from .bench_akantu import AkantuSession, akantu_available
+    from . import bench_akantu
     from .cohesive import penalty_stiffness
 
-    version = akantu_available()
+    version = bench_akantu.akantu_available()
     if version is None:
         return {"available": False, "reason": "akantu is not installed (pip install "
                 "'fdem-lab[bench]' or pip install akantu)"}
-    sim, extra = build_case("breakable", n_quads)
+    sim, extra = build_case("breakable", n_quads, damping_kind="none")
+    damped, _ = build_case("breakable", n_quads)
     steps = _steps_for(sim.mesh.n_elements, element_steps) if steps is None else int(steps)
     material = sim.material
     cohesive = CohesiveParameters()
@@ -542,49 +570,65 @@ def akantu_comparison(n_quads: int, steps: int | None = None,
         material.youngs_modulus, material.poisson_ratio, 1.5e-3, cohesive.penalty_factor)[0])
     delta_0 = cohesive.tensile_strength / kn0
     saved = numba.get_num_threads()
-    ours_times, akantu_times = [], []
+    times = {"ours": [], "akantu": [], "ours_damped": []}
     try:
         numba.set_num_threads(1)
         sim.run(warmup)
-        with AkantuSession(mesh.reference_position, mesh.element_nodes,
-                           extra["velocity_gradient"], extra["centre"], sim.dt, warmup,
-                           material, cohesive, delta_0) as session:
+        damped.run(warmup)
+        with bench_akantu.AkantuSession(mesh.reference_position, mesh.element_nodes,
+                                        extra["velocity_gradient"], extra["centre"], sim.dt,
+                                        warmup, material, cohesive, delta_0) as session:
 
-            def ours_turn(n):
-                ours_times.append((n, *_timed_run(sim, n)))
+            def ours_turn(model, n):
+                bench_akantu.spin(_TURN_SPIN_SECONDS)
+                return _timed_run(model, n)
 
-            def akantu_turn(n):
-                akantu_times.append((n, *session.step(n)))
-
+            turns = {"ours": lambda n: ours_turn(sim, n),
+                     "akantu": lambda n: session.step(n, _TURN_SPIN_SECONDS),
+                     "ours_damped": lambda n: ours_turn(damped, n)}
             for k, n in enumerate(_chunk_sizes(steps, chunks)):
-                for turn in ((ours_turn, akantu_turn) if k % 2 == 0 else
-                             (akantu_turn, ours_turn)):
-                    turn(n)
+                for name in (("ours", "akantu", "ours_damped") if k % 2 == 0 else
+                             ("ours_damped", "akantu", "ours")):
+                    times[name].append((n, *turns[name](n)))
             aka = session.finish()
     finally:
         numba.set_num_threads(saved)
     n_q = sim.mesh.n_elements
 
-    def figures(times, n_quads):
-        seconds = sum(t for _, t, _ in times)
-        cpu_seconds = sum(c for _, _, c in times)
+    def figures(model_times, n_quads):
+        seconds = sum(t for _, t, _ in model_times)
+        cpu_seconds = sum(c for _, _, c in model_times)
         return {"seconds": seconds, "cpu_seconds": cpu_seconds,
                 "element_steps_per_second": n_quads * steps / seconds,
                 "element_steps_per_cpu_second": n_quads * steps / max(cpu_seconds, 1e-12)}
 
-    ours = figures(ours_times, n_q)
+    ours = figures(times["ours"], n_q)
     ours.update(n_quads=n_q, n_cohesive=sim.mesh.n_cie, n_nodes=sim.mesh.n_nodes,
-                quad_integration_points=1, cohesive_integration_points=2)
-    aka.update(figures(akantu_times, aka["n_quads"]))
+                quad_integration_points=1, cohesive_integration_points=2, damping="none",
+                dt=sim.dt)
+    ours_damped = figures(times["ours_damped"], n_q)
+    ours_damped.update(damping="stiffness-proportional, bulk and CIEs, "
+                       f"{damped.solver.damping_coefficient:g} of critical at the highest "
+                       "frequency", dt=damped.dt)
+    aka.update(figures(times["akantu"], aka["n_quads"]))
+
+    def pair_ratios(name):
+        # each pair of turns: the same steps, so the ratio of the throughputs in it
+        return [(n_q / t_ours) / (aka["n_quads"] / t_aka)
+                for (_, t_ours, _), (_, t_aka, _)
+                in zip(times[name], times["akantu"], strict=True)]
+
     return {
         "available": True, "version": version, "n_quads": n_q, "steps": steps, "dt": sim.dt,
-        "warmup": warmup, "ours": ours, "akantu": aka,
+        "warmup": warmup, "ours": ours, "ours_damped": ours_damped, "akantu": aka,
         "ratio": ours["element_steps_per_second"] / aka["element_steps_per_second"],
         "ratio_cpu": ours["element_steps_per_cpu_second"] / aka["element_steps_per_cpu_second"],
-        # each pair of turns: the same steps, so the ratio of the throughputs in it
-        "chunk_ratios": [(n_q / t_ours) / (aka["n_quads"] / t_aka)
-                         for (_, t_ours, _), (_, t_aka, _)
-                         in zip(ours_times, akantu_times, strict=True)],
+        "chunk_ratios": pair_ratios("ours"),
+        "ratio_damped": (ours_damped["element_steps_per_second"]
+                         / aka["element_steps_per_second"]),
+        "ratio_damped_cpu": (ours_damped["element_steps_per_cpu_second"]
+                             / aka["element_steps_per_cpu_second"]),
+        "chunk_ratios_damped": pair_ratios("ours_damped"),
         "same_mesh": (aka["n_quads"] == n_q and aka["n_cohesive"] == sim.mesh.n_cie
                       and aka["n_nodes"] == sim.mesh.n_nodes),
     }
@@ -754,16 +798,20 @@ def run_benchmark(sizes=DEFAULT_SIZES, cases=CASES, threads=(1, 2),
                 results["akantu"].append(comp_res)
                 a = comp_res["akantu"]
                 o = comp_res["ours"]
+                d = comp_res["ours_damped"]
                 printer(f"Akantu {comp_res['version']} vs fdem_core, breakable mesh without "
                         f"contact, {comp_res['n_quads']} quads, {comp_res['steps']} steps, "
                         f"1 thread each, taking turns in {len(comp_res['chunk_ratios'])} "
-                        f"chunks: Akantu {a['element_steps_per_second']:.3e}, ours "
-                        f"{o['element_steps_per_second']:.3e} bulk element-steps/s, ratio "
-                        f"{comp_res['ratio']:.2f} (per CPU-second: Akantu "
+                        f"chunks, both undamped: Akantu {a['element_steps_per_second']:.3e}, "
+                        f"ours {o['element_steps_per_second']:.3e} bulk element-steps/s, "
+                        f"ratio {comp_res['ratio']:.2f} (per CPU-second: Akantu "
                         f"{a['element_steps_per_cpu_second']:.3e}, ours "
                         f"{o['element_steps_per_cpu_second']:.3e}, ratio "
                         f"{comp_res['ratio_cpu']:.2f}; per pair of turns "
-                        f"{_spread(comp_res['chunk_ratios'])}); quadrature: Akantu "
+                        f"{_spread(comp_res['chunk_ratios'])}); ours with its default "
+                        f"damping, in the same turns: {d['element_steps_per_second']:.3e}, "
+                        f"ratio {comp_res['ratio_damped']:.2f} (per pair of turns "
+                        f"{_spread(comp_res['chunk_ratios_damped'])}); quadrature: Akantu "
                         f"{a['quad_integration_points']} points per quad and "
                         f"{a['cohesive_integration_points']} per cohesive element "
                         f"({a['n_cohesive']}), ours {o['quad_integration_points']} point per "
@@ -828,11 +876,14 @@ def evaluate_targets(results) -> list[dict]:
     comps = [c for c in results["akantu"] if c.get("available")]
     if comps:
         worst = min(comps, key=lambda c: c["ratio"])
-        add(">= 10x Akantu's throughput, breakable mesh without contact, 1 thread each",
+        add(">= 10x Akantu's throughput, breakable mesh without contact, 1 thread each "
+            "(judged on the same physics: both undamped)",
             "ratio " + ", ".join(f"{c['ratio']:.2f} at {c['n_quads']} quads" for c in comps)
             + " (per CPU-second: " + ", ".join(f"{c['ratio_cpu']:.2f}" for c in comps)
             + "; median of the pairs of turns: "
-            + ", ".join(f"{float(np.median(c['chunk_ratios'])):.2f}" for c in comps) + ")",
+            + ", ".join(f"{float(np.median(c['chunk_ratios'])):.2f}" for c in comps)
+            + "); ours with its default stiffness-proportional damping, in the same turns: "
+            + ", ".join(f"{c['ratio_damped']:.2f}" for c in comps),
             worst["ratio"] >= 10.0)
     else:
         reason = results["akantu"][0]["reason"] if results["akantu"] else "not run"
@@ -1014,17 +1065,19 @@ def write_report(path: str, results: dict, command: str) -> None:
         lines.append(f"Skipped: {reason}.")
     else:
         lines += ["| quads | cohesive (ours / Akantu) | nodes (ours / Akantu) | steps | "
-                  "Akantu element-steps/s | ours | ratio ours/Akantu | ratio per CPU-s | "
-                  "ratio per pair of turns | Akantu set-up s |",
-                  "|---|---|---|---|---|---|---|---|---|---|"]
+                  "Akantu element-steps/s | ours, undamped | ratio ours/Akantu | ratio per "
+                  "CPU-s | ratio per pair of turns | ours, damped | ratio damped | "
+                  "ratio damped per pair of turns | Akantu set-up s |",
+                  "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
         for x in comps:
-            a, o = x["akantu"], x["ours"]
+            a, o, d = x["akantu"], x["ours"], x["ours_damped"]
             lines.append(f"| {x['n_quads']} | {o['n_cohesive']} / {a['n_cohesive']} | "
                          f"{o['n_nodes']} / {a['n_nodes']} | {x['steps']} | "
                          f"{a['element_steps_per_second']:.3e} | "
-                         f"{o['element_steps_per_second']:.3e} | {x['ratio']:.2f} | "
+                         f"{o['element_steps_per_second']:.3e} | **{x['ratio']:.2f}** | "
                          f"{x['ratio_cpu']:.2f} | {_spread(x['chunk_ratios'])} | "
-                         f"{a['setup_seconds']:.1f} |")
+                         f"{d['element_steps_per_second']:.3e} | {x['ratio_damped']:.2f} | "
+                         f"{_spread(x['chunk_ratios_damped'])} | {a['setup_seconds']:.1f} |")
         a = comps[0]["akantu"]
         lines += ["", f"Akantu {comps[0]['version']}: `SolidMechanicsModelCohesive`, intrinsic "
                   "`cohesive_bilinear` elements inserted by Akantu on every internal facet of "
@@ -1033,15 +1086,25 @@ def write_report(path: str, results: dict, command: str) -> None:
                   f"(`_quadrangle_4`), {a['cohesive_integration_points']} per cohesive "
                   "element (`_cohesive_2d_4`), run in a child process with "
                   "`OMP_NUM_THREADS=1`. After the same warm-up (" + str(comps[0]["warmup"])
-                  + " steps) the two codes take turns, a chunk of steps each ("
-                  + str(len(comps[0]["chunk_ratios"])) + " chunks, each code first in every "
-                  "other one), so that both are timed under the same load of the shared "
-                  "machine; the ratio is that of the throughputs over all the chunks, and the "
-                  "spread of the ratios of the pairs of turns shows how much the load changed "
-                  "within the run. Ours: one point per quad (centroid) with "
-                  "Flanagan-Belytschko hourglass control, total-Lagrangian St Venant-Kirchhoff; "
-                  "CIEs integrated at their 2 node pairs (Newton-Cotes); stiffness-proportional "
-                  "damping; the Verlet check of the contact search runs every step.", "",
+                  + " steps) the codes take turns, a chunk of steps each ("
+                  + str(len(comps[0]["chunk_ratios"])) + " chunks; ours before Akantu in every "
+                  "other one, after it in the others), so that all are timed under the same "
+                  "load of the shared machine; a ratio is that of the throughputs over all the "
+                  "chunks, and the spread of the ratios of the pairs of turns shows how much "
+                  "the load changed within the run. Each turn is timed after "
+                  f"{_TURN_SPIN_SECONDS:g} s of busy waiting in the process that runs it: "
+                  "after waiting for the other code's turn, the first ~50 ms of a turn ran "
+                  "1.4-1.6x slower (measured), which cost our turns, ten times shorter than "
+                  "Akantu's, 6-15 % of their time. Akantu's model has no damping, so ours is "
+                  "timed on the same physics, undamped (`damping.kind: none`: its kernels "
+                  "then skip the damping terms and the velocities they read; the ratio the "
+                  "target is judged on, in bold), and, in the same turns, with its default "
+                  "stiffness-proportional damping of bulk elements and CIEs (the `breakable` "
+                  "case of the throughput table: work Akantu does not do). Akantu steps with "
+                  "the time step of our undamped model. Ours: one point per quad (centroid) "
+                  "with Flanagan-Belytschko hourglass control, total-Lagrangian St "
+                  "Venant-Kirchhoff; CIEs integrated at their 2 node pairs (Newton-Cotes); the "
+                  "Verlet check of the contact search runs every step.", "",
                   "Comparable: the mesh (same quads, a cohesive element on every internal edge, "
                   "the same node count after duplication), explicit central differences with a "
                   "lumped mass, the time step (ours, given to Akantu), the number of steps, the "
@@ -1050,8 +1113,8 @@ def write_report(path: str, results: dict, command: str) -> None:
                   "our 1-point large-rotation element with hourglass control), the cohesive law "
                   "(Akantu's bilinear intrinsic law with the same strength, GI and initial "
                   "stiffness, versus our Mohr-Coulomb/BK law with friction and release "
-                  "bookkeeping), damping and energy bookkeeping (ours computes the full "
-                  "energy ledger every step, Akantu computes no energies unless asked), and "
+                  "bookkeeping), energy bookkeeping (ours computes the full energy ledger "
+                  "every step, Akantu computes no energies unless asked), and "
                   "Akantu's per-step Python call overhead (one `solveStep()` per step, a few "
                   "microseconds)."]
     prof = results.get("profile")

@@ -26,7 +26,20 @@ import time
 
 import numpy as np
 
-__all__ = ["AkantuSession", "akantu_available", "write_gmsh"]
+__all__ = ["AkantuSession", "akantu_available", "spin", "write_gmsh"]
+
+
+def spin(seconds: float) -> None:
+    """Keep this process's CPU busy for ``seconds`` (a busy wait).
+
+    Run before a timed chunk that follows a wait: on the benchmark machine (a VM), the first
+    ~50 ms of steps after this process had waited for the other code's turn (or slept) ran
+    1.4-1.6x slower than the steps after them; 0.1 s of busy waiting first removed that
+    (measured on the breakable model at 1200 quads, turns of 1875 steps).
+    """
+    end = time.perf_counter() + max(float(seconds), 0.0)
+    while time.perf_counter() < end:
+        pass
 
 
 def akantu_available() -> str | None:
@@ -89,8 +102,9 @@ _REPLY = "@@fdem_akantu "
 def _serve(npz_path):
     """Child process: build the Akantu model, run the warm-up, then step it on request.
 
-    Reads commands from stdin, one per line: ``steps N`` runs N steps and replies with their
-    wall and CPU seconds; ``finish`` replies with the figures of the model and exits. Each
+    Reads commands from stdin, one per line: ``steps N [S]`` keeps the CPU busy for S seconds
+    (default 0, untimed; see :func:`fdem_core.bench.spin`), then runs N steps and replies with
+    their wall and CPU seconds; ``finish`` replies with the figures of the model and exits. Each
     reply is one JSON line after :data:`_REPLY` on the process's original stdout, which
     carries nothing else: everything else written to stdout, by Python or by Akantu's C++
     code, goes to stderr (file descriptor 1 is pointed there before Akantu is loaded).
@@ -139,6 +153,7 @@ def _serve(npz_path):
         command = line.split()
         if command[:1] == ["steps"]:
             n = int(command[1])
+            spin(float(command[2]) if len(command) > 2 else 0.0)
             start = time.perf_counter()
             cpu = time.process_time()
             for _ in range(n):
@@ -252,9 +267,10 @@ class AkantuSession:
             raise self._failure("it stopped") from None
         return self._read_reply()
 
-    def step(self, n: int) -> tuple[float, float]:
-        """Run ``n`` steps; their (wall, CPU) seconds, timed in the child around the steps."""
-        reply = self._command(f"steps {int(n)}")
+    def step(self, n: int, spin_seconds: float = 0.0) -> tuple[float, float]:
+        """Run ``n`` steps; their (wall, CPU) seconds, timed in the child around the steps,
+        after it has kept its CPU busy for ``spin_seconds`` (untimed)."""
+        reply = self._command(f"steps {int(n)} {float(spin_seconds)!r}")
         return reply["seconds"], reply["cpu_seconds"]
 
     def finish(self) -> dict:

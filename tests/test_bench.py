@@ -8,6 +8,7 @@ printed, reported and sane (positive, counted, consistent), not how large it is.
 import copy
 import importlib.util
 import re
+import time
 
 import pytest
 
@@ -116,19 +117,24 @@ def test_akantu_runs_the_same_mesh(quick):
     assert comp["akantu"]["finite"] and comp["akantu"]["max_displacement"] > 0
     assert comp["ratio"] > 0 and comp["ratio_cpu"] > 0
     assert len(comp["chunk_ratios"]) > 1 and all(r > 0 for r in comp["chunk_ratios"])
+    # ours with its default damping, timed in the same turns
+    assert comp["ratio_damped"] > 0
+    assert len(comp["chunk_ratios_damped"]) == len(comp["chunk_ratios"])
     assert any(line.startswith("Akantu ") and "ratio" in line and "taking turns" in line
-               for line in lines)
+               and "both undamped" in line and "default damping" in line for line in lines)
 
 
 def test_the_akantu_comparison_takes_turns_and_counts_each_codes_elements(monkeypatch):
-    """With a stand-in for the Akantu child (this runs without Akantu): both codes warm up,
-    then run the same chunks by turns, each code first in every other pair, and Akantu's
-    throughput counts Akantu's elements."""
+    """With a stand-in for the Akantu child (this runs without Akantu): the codes warm up,
+    then run the same chunks by turns, ours (undamped, as Akantu, and with damping) before
+    Akantu in every other chunk and after it in the others, and Akantu's throughput counts
+    Akantu's elements."""
     import fdem_core.bench_akantu as bench_akantu
     from fdem_core.bench import akantu_comparison
     from fdem_core.simulation import Simulation
 
     calls = []
+    spins = []
 
     class StandIn:
         def __init__(self, position, element_nodes, velocity_gradient, centre, dt, warmup,
@@ -143,8 +149,9 @@ def test_the_akantu_comparison_takes_turns_and_counts_each_codes_elements(monkey
         def __exit__(self, *exc):
             pass
 
-        def step(self, n):
+        def step(self, n, spin_seconds=0.0):
             calls.append(("akantu", n))
+            spins.append(("akantu", spin_seconds))
             self.steps += n
             return 0.01 * n, 0.01 * n  # 10 ms per step
 
@@ -157,27 +164,36 @@ def test_the_akantu_comparison_takes_turns_and_counts_each_codes_elements(monkey
     original_run = Simulation.run
 
     def run(self, n_steps, *args, **kwargs):
-        calls.append(("ours", n_steps))
+        calls.append(("ours" if self.damping_beta == 0.0 else "ours damped", n_steps))
         return original_run(self, n_steps, *args, **kwargs)
 
     monkeypatch.setattr(bench_akantu, "AkantuSession", StandIn)
     monkeypatch.setattr(bench_akantu, "akantu_available", lambda: "stand-in")
+    monkeypatch.setattr(bench_akantu, "spin", lambda seconds: spins.append(("ours", seconds)))
     monkeypatch.setattr(Simulation, "run", run)
     comp = akantu_comparison(50, steps=11, warmup=3, chunks=4)
-    assert calls[:2] == [("ours", 3), ("akantu warm-up", 3)]
-    turns = calls[2:]
-    assert len(turns) == 8 and sum(n for _, n in turns) == 2 * 11
+    assert calls[:3] == [("ours", 3), ("ours damped", 3), ("akantu warm-up", 3)]
+    turns = calls[3:]
+    assert len(turns) == 12 and sum(n for _, n in turns) == 3 * 11
     for k in range(4):
-        first, second = turns[2 * k], turns[2 * k + 1]
-        assert first[1] == second[1]  # the same chunk for both
-        assert [first[0], second[0]] == (["ours", "akantu"] if k % 2 == 0 else
-                                         ["akantu", "ours"])
+        chunk = turns[3 * k:3 * k + 3]
+        assert len({n for _, n in chunk}) == 1  # the same chunk for all
+        assert [name for name, _ in chunk] == (["ours", "akantu", "ours damped"] if k % 2 == 0
+                                               else ["ours damped", "akantu", "ours"])
     assert comp["akantu"]["steps"] == comp["steps"] == 11
     n_akantu = 2 * comp["n_quads"]
     assert comp["akantu"]["element_steps_per_second"] == pytest.approx(n_akantu / 0.01)
-    assert comp["ratio"] == pytest.approx(comp["ours"]["element_steps_per_second"]
-                                          / (n_akantu / 0.01))
-    assert len(comp["chunk_ratios"]) == 4 and not comp["same_mesh"]
+    for suffix, key in (("", "ours"), ("_damped", "ours_damped")):
+        assert comp["ratio" + suffix] == pytest.approx(comp[key]["element_steps_per_second"]
+                                                       / (n_akantu / 0.01))
+        assert len(comp["chunk_ratios" + suffix]) == 4
+    assert comp["ours"]["damping"] == "none" and comp["ours_damped"]["dt"] < comp["dt"]
+    # every timed turn starts after a busy wait in the process that runs it
+    assert len(spins) == len(turns)
+    assert [who for who, _ in spins] == [
+        "akantu" if name == "akantu" else "ours" for name, _ in turns]
+    assert all(seconds > 0 for _, seconds in spins)
+    assert not comp["same_mesh"]
 
 
 @pytest.mark.skipif(not HAS_AKANTU, reason="akantu (optional 'bench' extra) is not installed")
@@ -194,7 +210,10 @@ def test_akantu_session_steps_on_request_and_reports_a_failure():
     with AkantuSession(*args) as session:
         seconds, cpu_seconds = session.step(3)
         assert seconds > 0 and cpu_seconds >= 0
-        session.step(2)
+        # the busy wait before the steps is not timed
+        start = time.perf_counter()
+        seconds, _ = session.step(2, 0.3)
+        assert time.perf_counter() - start >= 0.3 > seconds
         final = session.finish()
     assert final["steps"] == 5 and final["finite"] and final["max_displacement"] > 0
     assert final["n_quads"] == mesh.n_elements
@@ -204,6 +223,16 @@ def test_akantu_session_steps_on_request_and_reports_a_failure():
             session._command("jump 3")
         with pytest.raises(RuntimeError, match="it stopped"):
             session.step(1)
+
+
+def test_spin_keeps_the_cpu_busy():
+    from fdem_core.bench_akantu import spin
+
+    start, cpu = time.perf_counter(), time.process_time()
+    spin(0.05)
+    wall = time.perf_counter() - start
+    assert wall >= 0.05
+    assert time.process_time() - cpu > 0.5 * wall  # busy, not asleep
 
 
 @pytest.mark.skipif(HAS_AKANTU, reason="akantu is installed: the comparison runs instead")
