@@ -339,6 +339,20 @@ def _cie_row(c, offset, cie_weight, kn0, ks0, kinematics):
 
 
 @njit(cache=True)
+def _pair_differences_in_frame(kinematics, row, column, tx, ty):
+    """Normal and tangential components ``(n0, s0, n1, s1)`` of the differences across both
+    node pairs stored in ``kinematics[row, column:column + 4]`` (x0, y0, x1, y1), in the frame
+    of tangent ``(tx, ty)`` and normal ``(ty, -tx)``."""
+    x0 = kinematics[row, column]
+    y0 = kinematics[row, column + 1]
+    x1 = kinematics[row, column + 2]
+    y1 = kinematics[row, column + 3]
+    nx = ty
+    ny = -tx
+    return (x0 * nx + y0 * ny, x0 * tx + y0 * ty, x1 * nx + y1 * ny, x1 * tx + y1 * ty)
+
+
+@njit(cache=True)
 def _cie_forces(first, last, step, position, velocity, cie_nodes, cie_weight, kn0, ks0,
                 tensile_strength, cohesion, tan_friction_angle, fracture_energy_1,
                 fracture_energy_2, mixed_law, mixed_exponent, friction, damping_beta,
@@ -486,14 +500,7 @@ def _cie_forces(first, last, step, position, velocity, cie_nodes, cie_weight, kn
         # as the general path, bit for bit). No such CIE changes the contact surfaces.
         if (point_initiated[c, 0] == 0 and point_initiated[c, 1] == 0
                 and point_released[c, 0] == 0 and point_released[c, 1] == 0):
-            dx0 = kinematics[row, 2]
-            dy0 = kinematics[row, 3]
-            dx1 = kinematics[row, 4]
-            dy1 = kinematics[row, 5]
-            dn0 = dx0 * nx + dy0 * ny
-            ds0 = dx0 * tx + dy0 * ty
-            dn1 = dx1 * nx + dy1 * ny
-            ds1 = dx1 * tx + dy1 * ty
+            dn0, ds0, dn1, ds1 = _pair_differences_in_frame(kinematics, row, 2, tx, ty)
             if (_initiation_excess(dn0, ds0, k_n, k_s, tensile_strength, cohesion,
                                    tan_friction_angle)[0] < 0.0
                     and _initiation_excess(dn1, ds1, k_n, k_s, tensile_strength, cohesion,
@@ -519,14 +526,7 @@ def _cie_forces(first, last, step, position, velocity, cie_nodes, cie_weight, kn
                 if dn1 >= 0.0:
                     point_slip[c, 1] = ds1
                 if damped:
-                    vx0 = kinematics[row, 6]
-                    vy0 = kinematics[row, 7]
-                    vx1 = kinematics[row, 8]
-                    vy1 = kinematics[row, 9]
-                    rn0 = vx0 * nx + vy0 * ny
-                    rs0 = vx0 * tx + vy0 * ty
-                    rn1 = vx1 * nx + vy1 * ny
-                    rs1 = vx1 * tx + vy1 * ty
+                    rn0, rs0, rn1, rs1 = _pair_differences_in_frame(kinematics, row, 6, tx, ty)
                     dampn0 = damping_beta * k_n * rn0
                     damps0 = damping_beta * k_s * rs0
                     dampn1 = damping_beta * k_n * rn1
