@@ -9,16 +9,16 @@ Three cases, each on a square packing of equal discs (about ``n_quads`` quads in
 ``breakable``
     The same mesh with a CIE on every internal edge (:func:`insert_cohesive_elements`), the
     same velocity field, no contact: bulk plus CIEs. This is also the mesh given to Akantu.
-
-The contact-free cases use the default stiffness-proportional damping of bulk elements and CIEs.
-Akantu runs its model undamped, so the Akantu comparison times our breakable model without
-damping (the same physics, the ratio the target is judged on) and, in the same turns, with the
-default damping (:func:`akantu_comparison`).
 ``biaxial``
     The breakable discs packed touching and pressed into each other by a small overlap (0.2 %
     of the diameter), between rigid platens (the top one moving down) and two lateral walls
     held at the confining pressure: contact, CIE softening and failure, the contact-surface
     refreshes they trigger and the broad phase are all active while the steps are timed.
+
+All three cases use the default stiffness-proportional damping of bulk elements and CIEs.
+Akantu runs its model undamped, so the Akantu comparison times our breakable model without
+damping (both undamped: the ratio the target is judged on) and, in the same turns, with the
+default damping (:func:`akantu_comparison`).
 
 Each case is built once, run for a few warm-up steps, copied, and the copies stepped for the
 same number of steps on each thread count: the runs do the same work, and the benchmark checks
@@ -72,8 +72,10 @@ _PLATEN_SPEED = 0.5  # m/s
 _BIAXIAL_WARMUP = 200  # steps: past the first failures, into sustained contact and fracture
 _FREE_WARMUP = 10
 #: Busy wait (s) before each timed turn of the Akantu comparison, in the process that runs it
-#: (bench_akantu.spin): after waiting for the other code's turn, a turn's first ~50 ms of steps
-#: ran 1.4-1.6x slower; our turns (~10x shorter than Akantu's) lost 6-15 % to it.
+#: (bench_akantu.spin): in a probe, after waiting for Akantu's turn, the first ~50 ms of our
+#: steps ran 1.4-1.6x slower, and 0.1 s of busy waiting first removed that. Over whole
+#: comparisons the difference was within the run-to-run noise (ratio at 1200 quads 12.90
+#: without, 13.08 with, medians of 3 runs by turns); kept so that no turn starts cold.
 _TURN_SPIN_SECONDS = 0.1
 
 
@@ -514,8 +516,8 @@ def akantu_comparison(n_quads: int, steps: int | None = None,
                       chunks: int = 8) -> dict:
     """Akantu and us on the same breakable mesh, same steps, one thread each, taking turns.
 
-    Akantu's model is undamped (elastic bulk, bilinear cohesive law), so ours is timed on the
-    same physics, without damping (``ours``, the ratio the target is judged on), and, in the
+    Akantu's model is undamped (elastic bulk, bilinear cohesive law), so ours is timed
+    undamped too (``ours``, the ratio the target is judged on), and, in the
     same turns, with our default stiffness-proportional damping of bulk and CIEs
     (``ours_damped``, the ``breakable`` case of the throughput table), which adds work
     Akantu does not do. All models start from the same initial velocity field and run
@@ -877,13 +879,15 @@ def evaluate_targets(results) -> list[dict]:
     if comps:
         worst = min(comps, key=lambda c: c["ratio"])
         add(">= 10x Akantu's throughput, breakable mesh without contact, 1 thread each "
-            "(judged on the same physics: both undamped)",
+            "(judged with the same damping: both undamped)",
             "ratio " + ", ".join(f"{c['ratio']:.2f} at {c['n_quads']} quads" for c in comps)
             + " (per CPU-second: " + ", ".join(f"{c['ratio_cpu']:.2f}" for c in comps)
             + "; median of the pairs of turns: "
             + ", ".join(f"{float(np.median(c['chunk_ratios'])):.2f}" for c in comps)
             + "); ours with its default stiffness-proportional damping, in the same turns: "
-            + ", ".join(f"{c['ratio_damped']:.2f}" for c in comps),
+            + ", ".join(f"{c['ratio_damped']:.2f}" for c in comps)
+            + f" (>= 10 at {sum(c['ratio_damped'] >= 10.0 for c in comps)} of {len(comps)} "
+            "sizes)",
             worst["ratio"] >= 10.0)
     else:
         reason = results["akantu"][0]["reason"] if results["akantu"] else "not run"
@@ -1093,10 +1097,11 @@ def write_report(path: str, results: dict, command: str) -> None:
                   "chunks, and the spread of the ratios of the pairs of turns shows how much "
                   "the load changed within the run. Each turn is timed after "
                   f"{_TURN_SPIN_SECONDS:g} s of busy waiting in the process that runs it: "
-                  "after waiting for the other code's turn, the first ~50 ms of a turn ran "
-                  "1.4-1.6x slower (measured), which cost our turns, ten times shorter than "
-                  "Akantu's, 6-15 % of their time. Akantu's model has no damping, so ours is "
-                  "timed on the same physics, undamped (`damping.kind: none`: its kernels "
+                  "in a probe, after waiting for Akantu's turn, the first ~50 ms of our "
+                  "turn ran 1.4-1.6x slower, and the wait removed that (over whole comparisons "
+                  "the difference was within the run-to-run noise). Akantu's model has no "
+                  "damping, so ours is "
+                  "timed undamped too (`damping.kind: none`: its kernels "
                   "then skip the damping terms and the velocities they read; the ratio the "
                   "target is judged on, in bold), and, in the same turns, with its default "
                   "stiffness-proportional damping of bulk elements and CIEs (the `breakable` "

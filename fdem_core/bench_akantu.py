@@ -34,8 +34,8 @@ def spin(seconds: float) -> None:
 
     Run before a timed chunk that follows a wait: on the benchmark machine (a VM), the first
     ~50 ms of steps after this process had waited for the other code's turn (or slept) ran
-    1.4-1.6x slower than the steps after them; 0.1 s of busy waiting first removed that
-    (measured on the breakable model at 1200 quads, turns of 1875 steps).
+    1.4-1.6x slower than the steps after them in a probe, and 0.1 s of busy waiting first
+    removed that (the breakable model at 1200 quads, turns of 1875 steps).
     """
     end = time.perf_counter() + max(float(seconds), 0.0)
     while time.perf_counter() < end:
@@ -103,7 +103,7 @@ def _serve(npz_path):
     """Child process: build the Akantu model, run the warm-up, then step it on request.
 
     Reads commands from stdin, one per line: ``steps N [S]`` keeps the CPU busy for S seconds
-    (default 0, untimed; see :func:`fdem_core.bench.spin`), then runs N steps and replies with
+    (default 0, untimed; see :func:`spin`), then runs N steps and replies with
     their wall and CPU seconds; ``finish`` replies with the figures of the model and exits. Each
     reply is one JSON line after :data:`_REPLY` on the process's original stdout, which
     carries nothing else: everything else written to stdout, by Python or by Akantu's C++

@@ -150,9 +150,15 @@ def _quad_element(i, first, damped, record, damping_beta, dt, nodes, flat_positi
                   gradient, hourglass, force, block_lambda, block_mu, block_area,
                   block_hourglass_stiffness, block_damping_energy, element_stress,
                   element_strain_energy, element_damping_power):
-    """Element ``first + i`` of :func:`_quad_forces` (its block's flat views and row ``i``).
+    """Element ``first + i`` of :func:`_quad_forces`.
 
-    ``damped`` (a constant where it is inlined): compute the damping stress, power and energy.
+    ``i`` is its row in the block's flat views made by :func:`_quad_forces` (``nodes``,
+    ``gradient``, ``hourglass``, ``force`` and the ``block_*`` arrays: the block's rows of the
+    kernel's arguments, flattened, same units); ``flat_position`` and ``flat_velocity`` are the
+    whole (n_node * 2,) arrays; ``element_stress``, ``element_strain_energy`` and
+    ``element_damping_power`` are indexed by ``first + i``. ``damped`` (a constant where it is
+    inlined, so the element has no branch on it): read the velocities and compute the damping
+    stress, power and energy; otherwise the power is 0 and the damping energy is left alone.
     """
     e = first + i
     element_lambda = block_lambda[i]

@@ -388,8 +388,8 @@ def _cie_forces(first, last, step, position, velocity, cie_nodes, cie_weight, kn
     mixed_law, mixed_exponent, friction : scalars
         Law parameters, see :func:`_traction_separation`.
     damping_beta : float
-        Stiffness-proportional damping coefficient (s); with 0 the intact CIEs do not read
-        the velocities, and the others take their rates as 0 (the same values, 1.3x as fast).
+        Stiffness-proportional damping coefficient (s); with 0 no CIE reads the velocities
+        (the general path takes the separation rates as 0): the same values, 1.3x as fast.
     release_fraction : float
         A failed CIE is released once ``|ds|`` or ``dn`` exceeds this fraction of ``L0``.
     point_* , cie_* : state arrays
@@ -494,10 +494,11 @@ def _cie_forces(first, last, step, position, velocity, cie_nodes, cie_weight, kn
         ny = -tx
 
         # Both points intact and below the initiation surface (most CIEs, most steps): the law
-        # is linear and nothing is dissipated, so only the separations, slips, damping energy
-        # and forces are written (and, when recording, the tractions, the stored energy and the
-        # damping power), in one pass without the per-point bookkeeping below (the same values
-        # as the general path, bit for bit). No such CIE changes the contact surfaces.
+        # is linear and nothing is dissipated, so only the separations, slips, forces and (if
+        # damped) damping energy are written (and, when recording, the tractions, the stored
+        # energy and the damping power), in one pass without the per-point bookkeeping below
+        # (the same values as the general path, bit for bit). No such CIE changes the contact
+        # surfaces.
         if (point_initiated[c, 0] == 0 and point_initiated[c, 1] == 0
                 and point_released[c, 0] == 0 and point_released[c, 1] == 0):
             dn0, ds0, dn1, ds1 = _pair_differences_in_frame(kinematics, row, 2, tx, ty)

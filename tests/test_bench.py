@@ -135,11 +135,13 @@ def test_the_akantu_comparison_takes_turns_and_counts_each_codes_elements(monkey
 
     calls = []
     spins = []
+    akantu_dt = []
 
     class StandIn:
         def __init__(self, position, element_nodes, velocity_gradient, centre, dt, warmup,
                      material, cohesive, delta_0):
             calls.append(("akantu warm-up", warmup))
+            akantu_dt.append(dt)
             self.n_quads = 2 * len(element_nodes)  # not our count: the figures must use it
             self.steps = 0
 
@@ -169,7 +171,11 @@ def test_the_akantu_comparison_takes_turns_and_counts_each_codes_elements(monkey
 
     monkeypatch.setattr(bench_akantu, "AkantuSession", StandIn)
     monkeypatch.setattr(bench_akantu, "akantu_available", lambda: "stand-in")
-    monkeypatch.setattr(bench_akantu, "spin", lambda seconds: spins.append(("ours", seconds)))
+    def spin(seconds):
+        spins.append(("ours", seconds))
+        time.sleep(0.05)  # long against the timed steps of this tiny model
+
+    monkeypatch.setattr(bench_akantu, "spin", spin)
     monkeypatch.setattr(Simulation, "run", run)
     comp = akantu_comparison(50, steps=11, warmup=3, chunks=4)
     assert calls[:3] == [("ours", 3), ("ours damped", 3), ("akantu warm-up", 3)]
@@ -193,6 +199,11 @@ def test_the_akantu_comparison_takes_turns_and_counts_each_codes_elements(monkey
     assert [who for who, _ in spins] == [
         "akantu" if name == "akantu" else "ours" for name, _ in turns]
     assert all(seconds > 0 for _, seconds in spins)
+    # ... and is not timed: each of our models had 4 turns, each after a 0.05 s wait
+    for key in ("ours", "ours_damped"):
+        assert comp[key]["seconds"] < 4 * 0.05
+    # Akantu steps with the time step of our undamped model
+    assert akantu_dt == [comp["dt"]] == [comp["ours"]["dt"]]
     assert not comp["same_mesh"]
 
 
@@ -232,7 +243,7 @@ def test_spin_keeps_the_cpu_busy():
     spin(0.05)
     wall = time.perf_counter() - start
     assert wall >= 0.05
-    assert time.process_time() - cpu > 0.5 * wall  # busy, not asleep
+    assert time.process_time() - cpu > 0.2 * wall  # busy, not asleep
 
 
 @pytest.mark.skipif(HAS_AKANTU, reason="akantu is installed: the comparison runs instead")

@@ -218,9 +218,10 @@ def test_kernel_in_prange_driver_is_bit_identical_to_serial():
 
 
 def test_undamped_kernel_ignores_velocity_and_books_no_damping():
-    """Without damping the kernel skips the velocities: the same forces, stresses and energies
-    as the damped kernel at rest, bit for bit, no damping power, and the damping energy left as
-    it was (and, with damping, the velocities do change the forces)."""
+    """Without damping the kernel does not read the velocities (NaN velocities give finite
+    results): the same forces, stresses and energies as the damped kernel at rest, bit for bit,
+    no damping power, and the damping energy left as it was (and, with damping, the velocities
+    do change the forces)."""
     rng = np.random.default_rng(21)
     X, elements, h = structured_mesh(5, 1.0e-2, jitter=0.2, rng=rng)
     geometry = bulk_geometry(X, elements)
@@ -240,7 +241,7 @@ def test_undamped_kernel_ignores_velocity_and_books_no_damping():
                      damping_energy, 1e-7, True)
         return out, damping_energy
 
-    (force, stress, energy, power), damping_energy = kernel(v, 0.0)
+    (force, stress, energy, power), damping_energy = kernel(np.full_like(v, np.nan), 0.0)
     (force_rest, stress_rest, energy_rest, _), _ = kernel(np.zeros_like(v), 1e-6)
     (force_damped, _, _, power_damped), _ = kernel(v, 1e-6)
     assert np.abs(force).max() > 1e3  # deformed: not a trivial case

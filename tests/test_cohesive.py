@@ -582,17 +582,17 @@ def test_block_of_mixed_cies_equals_one_call_per_cie():
 
 
 def test_undamped_kernel_ignores_velocity():
-    """Without damping the kernel takes the separation rates as 0 (the intact CIEs do not read
-    the velocities): the state of the damped kernel at rest, bit for bit, through initiation,
-    softening and failure, with no damping power or energy."""
+    """Without damping the kernel does not read the velocities (NaN velocities give finite
+    results) and takes the separation rates as 0: the state of the damped kernel at rest, bit
+    for bit, through initiation, softening and failure, with no damping power or energy."""
     rng = np.random.default_rng(7)
     n_cie = 48
     position, velocity, nodes, weight, kn0, ks0 = random_elastic_mesh(rng, n_cie)
     b_nodes = nodes[:, 2:].ravel()
     direction = rng.standard_normal((b_nodes.size, 2))
     direction /= np.linalg.norm(direction, axis=1)[:, None]
-    runs = {"undamped": (make_law(), velocity), "at rest": (make_law(damping_beta=1e-7),
-                                                             np.zeros_like(velocity))}
+    runs = {"undamped": (make_law(), np.full_like(velocity, np.nan)),
+            "at rest": (make_law(damping_beta=1e-7), np.zeros_like(velocity))}
     states = {name: CohesiveState.empty(n_cie) for name in runs}
     energies = {name: np.zeros(n_cie) for name in runs}
     for step in range(60):
@@ -606,7 +606,7 @@ def test_undamped_kernel_ignores_velocity():
     undamped = states["undamped"]
     assert np.any(undamped.cie_failure_step >= 0)
     assert np.any((undamped.point_initiated == 0).all(axis=1))
-    assert np.abs(undamped.cie_force).max() > 0
+    assert np.abs(undamped.cie_force).max() > 0 and np.isfinite(undamped.cie_force).all()
     for name in undamped.__dataclass_fields__:
         np.testing.assert_array_equal(getattr(undamped, name), getattr(states["at rest"], name),
                                       err_msg=name)
