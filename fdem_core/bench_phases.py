@@ -317,8 +317,9 @@ def phase_times(sim, repeats: int = 20) -> dict:
         sim._wall_node_state, sim._wall_node_force, sim._wall_node_dissipation,
         sim._wall_ft_old.copy(), sim._wall_ft_new, np.zeros_like(sim._wall_force))
     out["contact_dashpot"] = _timed(
-        _dashpot_phase, repeats, sim.dt, sim.position, sim.velocity, sim.velocity_previous,
-        sim._contact_nodes, sim._pair_start, sim._pair_segment, sim._pair_xi, sim._pair_state,
+        _dashpot_phase, repeats, sim.dt, sim.position, sim.velocity,
+        sim._contact_velocity_previous, sim._contact_index, sim._contact_nodes, sim._pair_start,
+        sim._pair_segment, sim._pair_xi, sim._pair_state,
         sim._pair_dashpot_force, sim._pair_dissipation.copy(), sim.wall_normal,
         sim.wall_velocity, sim._wall_displacement_step, sim._wall_node_dashpot_force,
         sim._wall_node_dissipation.copy(), sim._wall_node_state,

@@ -705,8 +705,9 @@ def _wall_contacts(first, last, dt, position, velocity, mass, contact_nodes, con
 
 
 @njit(cache=True)
-def _dashpot_mid_step_works(first, last, dt, position, velocity, velocity_previous,
-                           contact_nodes, pair_start, pair_segment, pair_xi, pair_state,
+def _dashpot_mid_step_works(first, last, dt, position, velocity, contact_velocity_previous,
+                           contact_index, contact_nodes, pair_start, pair_segment, pair_xi,
+                           pair_state,
                            pair_dashpot_force, pair_dissipation, wall_normal, wall_velocity,
                            wall_displacement_step, wall_node_dashpot_force,
                            wall_node_dissipation, wall_node_state, node_contact_dissipation):
@@ -726,6 +727,10 @@ def _dashpot_mid_step_works(first, last, dt, position, velocity, velocity_previo
     ``node_contact_dissipation[contact_nodes[i], 1]``. Nodes whose ``wall_node_state`` is
     ``WALL_IDLE`` have no wall dashpot forces to complete. A zero step (``dt = 0``,
     ``Simulation.evaluate``) does no work and changes nothing.
+
+    ``contact_velocity_previous`` (n_contact, 2) holds ``v[n-1/2]`` (m/s) of the contact nodes
+    in contact-node order (kept by the driver before its velocity update); ``contact_index``
+    (n_node,) is each node's row in it (the ends of active segments are contact nodes).
     """
     if dt == 0.0:
         # (and the wall's velocity over the step, displacement / dt, is undefined)
@@ -746,10 +751,12 @@ def _dashpot_mid_step_works(first, last, dt, position, velocity, velocity_previo
             nx = ey / length
             ny = -ex / length
             change = 0.0
+            row_a = contact_index[a]
+            row_b = contact_index[b]
             for d in range(2):
-                dv = (velocity[node, d] - velocity_previous[node, d]
-                      - (1.0 - xi) * (velocity[a, d] - velocity_previous[a, d])
-                      - xi * (velocity[b, d] - velocity_previous[b, d]))
+                dv = (velocity[node, d] - contact_velocity_previous[i, d]
+                      - (1.0 - xi) * (velocity[a, d] - contact_velocity_previous[row_a, d])
+                      - xi * (velocity[b, d] - contact_velocity_previous[row_b, d]))
                 change += dv * (nx if d == 0 else ny)
             work = -force * dt * 0.5 * change
             pair_dissipation[p, 1] += work
@@ -761,8 +768,8 @@ def _dashpot_mid_step_works(first, last, dt, position, velocity, velocity_previo
             change = 0.0
             for d in range(2):
                 wall_change = wall_velocity[w, d] - wall_displacement_step[w, d] / dt
-                change += (velocity[node, d] - velocity_previous[node, d] - wall_change) \
-                    * wall_normal[w, d]
+                change += (velocity[node, d] - contact_velocity_previous[i, d]
+                           - wall_change) * wall_normal[w, d]
             work = -force * dt * 0.5 * change
             wall_node_dissipation[i, w, 1] += work
             added += work

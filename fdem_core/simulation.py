@@ -432,6 +432,11 @@ class Simulation:
         # End nodes of the active segments of each contact node (CSR), for its outward normal.
         index = np.full(n, -1, dtype=np.int64)
         index[self._contact_nodes] = np.arange(k)
+        # Each node's contact-node row (-1: none), and the rows in which the driver keeps the
+        # contact nodes' v_{n-1/2} for the dashpot works (scratch: written before it is read in
+        # every step with a contact).
+        self._contact_index = index
+        self._contact_velocity_previous = np.zeros((k, 2))
         ends = self.seg_nodes[self.active_segments]
         owner = index[ends.ravel()]
         order = np.argsort(owner, kind="stable")
@@ -858,7 +863,8 @@ class Simulation:
                 st.cie_force, self._cie_block_start,
                 self._part_block_start, self._part_run_ptr, self._node_runs,
                 self._contact_nodes, self._contact_block_start, self._contact_tributary,
-                self._contact_size, self._contact_body, self._node_glue, self._node_element,
+                self._contact_size, self._contact_body, self._contact_velocity_previous,
+                self._contact_index, self._node_glue, self._node_element,
                 self._node_seg_ptr, self._node_seg_ends,
                 self._edge_cie,
                 self.mesh.cie_elements, self.seg_nodes, self.seg_element, self.seg_body,

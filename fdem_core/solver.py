@@ -400,13 +400,17 @@ def _undamped_velocity_update(first, last, dt, velocity, velocity_previous, mass
 
 
 @njit(cache=True, inline="always")
-def _keep_contact_previous(first, last, contact_nodes, velocity, velocity_previous):
+def _keep_contact_previous(first, last, contact_nodes, velocity, contact_velocity_previous):
     """``v_{n-1/2}`` of contact nodes ``first <= j < last``, kept before the velocity update
-    for the dashpot works."""
+    for the dashpot works, in rows ``j`` of ``contact_velocity_previous`` (n_contact, 2).
+
+    A compact table in contact-node order, written in sequence: kept in the rows of the
+    (n_node, 2) ``velocity_previous``, these scattered writes cost the biaxial step at 1e5
+    quads 4 % (1 thread), each a cache line read from memory and written back."""
     for j in range(first, last):
         node = contact_nodes[j]
-        velocity_previous[node, 0] = velocity[node, 0]
-        velocity_previous[node, 1] = velocity[node, 1]
+        contact_velocity_previous[j, 0] = velocity[node, 0]
+        contact_velocity_previous[j, 1] = velocity[node, 1]
 
 
 @njit(cache=True, inline="always")
@@ -505,8 +509,9 @@ def _wall_forces_on_nodes(contact_nodes, wall_node_state, wall_ft_old, wall_ft_n
 
 
 @njit(parallel=True, cache=True)
-def _dashpot_works(dt, position, velocity, velocity_previous, contact_nodes, pair_start,
-                   pair_segment, pair_xi, pair_state, pair_dashpot_force, pair_dissipation,
+def _dashpot_works(dt, position, velocity, contact_velocity_previous, contact_index,
+                   contact_nodes, pair_start, pair_segment, pair_xi, pair_state,
+                   pair_dashpot_force, pair_dissipation,
                    wall_normal, wall_velocity, wall_displacement_step, wall_node_dashpot_force,
                    wall_node_dissipation, wall_node_state, node_contact_dissipation):
     """The dashpot works of every contact over the second half-step
@@ -516,8 +521,9 @@ def _dashpot_works(dt, position, velocity, velocity_previous, contact_nodes, pai
     for b in prange((n_contact + BLOCK - 1) // BLOCK):
         first = b * BLOCK
         last = min(first + BLOCK, n_contact)
-        _dashpot_mid_step_works(first, last, dt, position, velocity, velocity_previous,
-                                contact_nodes, pair_start, pair_segment, pair_xi, pair_state,
+        _dashpot_mid_step_works(first, last, dt, position, velocity,
+                                contact_velocity_previous, contact_index, contact_nodes,
+                                pair_start, pair_segment, pair_xi, pair_state,
                                 pair_dashpot_force, pair_dissipation, wall_normal,
                                 wall_velocity, wall_displacement_step, wall_node_dashpot_force,
                                 wall_node_dissipation, wall_node_state,
@@ -545,7 +551,7 @@ def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild, first_is_n
              cie_damping_energy, cie_force, cie_block_start,
              part_block_start, part_run_ptr, node_runs,
              contact_nodes, contact_block_start, contact_tributary, contact_size,
-             contact_body, node_origin,
+             contact_body, contact_velocity_previous, contact_index, node_origin,
              node_element, node_seg_ptr, node_seg_ends,
              edge_cie, cie_elements,
              seg_nodes, seg_element, seg_body, seg_size, seg_fan_ptr, seg_fan,
@@ -767,15 +773,16 @@ def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild, first_is_n
         # 6. Velocity update, supports, local damping. v_{n-1/2} is kept for every node only
         # in the last step of a call, where all of it is read (the kinetic energy at x_n, the
         # unbalanced force of the biaxial protocol; a run's last driver call records). In the
-        # other steps only the contact nodes (dashpot works, if there is a contact) and the
-        # supports (reactions) read it, and the other nodes' 16 bytes per step are not written.
-        # (Without local damping, the velocity update keeps the contact nodes' by node blocks.)
-        keep_contact_previous = any_contact and not record
+        # other steps only the supports (reactions) read it, and the other nodes' 16 bytes per
+        # step are not written. The dashpot works (if there is a contact) read the contact
+        # nodes' from a compact table kept in every step (_keep_contact_previous; without
+        # local damping, by the velocity update's node blocks).
+        keep_contact_previous = any_contact
+        if keep_contact_previous and local_damping > 0.0:
+            for b in prange(n_node_blocks):
+                _keep_contact_previous(contact_block_start[b], contact_block_start[b + 1],
+                                       contact_nodes, velocity, contact_velocity_previous)
         if not record:
-            if keep_contact_previous and local_damping > 0.0:
-                for b in prange(n_node_blocks):
-                    _keep_contact_previous(contact_block_start[b], contact_block_start[b + 1],
-                                           contact_nodes, velocity, velocity_previous)
             for j in range(fixed_nodes.shape[0]):
                 node = fixed_nodes[j]
                 velocity_previous[node, 0] = velocity[node, 0]
@@ -816,7 +823,7 @@ def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild, first_is_n
                 last = min(first + BLOCK, n_nodes)
                 if keep_contact_previous:
                     _keep_contact_previous(contact_block_start[b], contact_block_start[b + 1],
-                                           contact_nodes, velocity, velocity_previous)
+                                           contact_nodes, velocity, contact_velocity_previous)
                 _undamped_velocity_update(first, last, dt, flat_velocity,
                                           flat_velocity_previous, mass, flat_applied_force,
                                           has_applied_force, flat_contact_force,
@@ -854,7 +861,8 @@ def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild, first_is_n
                 wall_velocity[w, 1] = speed * wall_normal[w, 1]
         # Contact dashpots: their work with the velocity after the step too (leapfrog).
         if any_contact:
-            _dashpot_works(dt, position, velocity, velocity_previous, contact_nodes, pair_start,
+            _dashpot_works(dt, position, velocity, contact_velocity_previous, contact_index,
+                           contact_nodes, pair_start,
                            pair_segment, pair_xi, pair_state, pair_dashpot_force,
                            pair_dissipation, wall_normal, wall_velocity, wall_displacement_step,
                            wall_node_dashpot_force, wall_node_dissipation, wall_node_state,

@@ -3,8 +3,9 @@
 import numpy as np
 import pytest
 
-from fdem_core.contact import (PAIR_SEGMENT_COLUMNS, WALL_HOLDS, _dashpot_mid_step_works,
-                               _fill_pair_segments, _segment_contacts, _wall_contacts)
+from fdem_core.contact import (PAIR_SEGMENT_COLUMNS, WALL_HOLDS, WALL_IDLE,
+                               _dashpot_mid_step_works, _fill_pair_segments, _segment_contacts,
+                               _wall_contacts)
 
 KN, KT = 2e10, 1e10  # alpha E (Pa)
 MU, ZETA, DT = 0.4, 0.2, 1e-7
@@ -476,14 +477,19 @@ def test_dashpot_work_is_completed_at_the_mean_velocity():
     wall_normal = np.array([[0.0, 1.0]])
     wall_before, wall_after = np.array([[0.0, 0.02]]), np.array([[0.0, -0.03]])
     dissipation = np.full((1, 2), 0.25)
-    wall_dissipation = np.full((1, 1, 2), 0.5)
+    wall_dissipation = np.full((3, 1, 2), 0.5)  # one row per contact node
     node_dissipation = np.full((3, 2), 0.125)
+    # contact nodes: the slave (worked on here), then the segment's ends; v[n-1/2] of each in
+    # contact-node order, and each node's row
+    contact_nodes = np.array([2, 0, 1], dtype=np.int64)
+    contact_index = np.array([1, 2, 0], dtype=np.int64)
     _dashpot_mid_step_works(
-        0, 1, DT, position, after, before, np.array([2], dtype=np.int64),
-        np.array([0, 1], dtype=np.int64), pair_segment, np.array([xi]),
+        0, 1, DT, position, after, before[contact_nodes], contact_index, contact_nodes,
+        np.array([0, 1, 1, 1], dtype=np.int64), pair_segment, np.array([xi]),
         np.array([1], dtype=np.int8), np.array([force]), dissipation,
-        wall_normal, wall_after, wall_before * DT, np.array([[2 * force]]), wall_dissipation,
-        np.array([WALL_HOLDS], dtype=np.int8), node_dissipation)
+        wall_normal, wall_after, wall_before * DT, np.array([[2 * force], [0.0], [0.0]]),
+        wall_dissipation,
+        np.array([WALL_HOLDS, WALL_IDLE, WALL_IDLE], dtype=np.int8), node_dissipation)
     added = node_dissipation[2, 1] - 0.125
 
     def rate(v):
