@@ -777,8 +777,7 @@ def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild, first_is_n
         # step are not written. The dashpot works (if there is a contact) read the contact
         # nodes' from a compact table kept in every step (_keep_contact_previous; without
         # local damping, by the velocity update's node blocks).
-        keep_contact_previous = any_contact
-        if keep_contact_previous and local_damping > 0.0:
+        if any_contact and local_damping > 0.0:
             for b in prange(n_node_blocks):
                 _keep_contact_previous(contact_block_start[b], contact_block_start[b + 1],
                                        contact_nodes, velocity, contact_velocity_previous)
@@ -821,7 +820,7 @@ def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild, first_is_n
             for b in prange(n_node_blocks):
                 first = b * BLOCK
                 last = min(first + BLOCK, n_nodes)
-                if keep_contact_previous:
+                if any_contact:
                     _keep_contact_previous(contact_block_start[b], contact_block_start[b + 1],
                                            contact_nodes, velocity, contact_velocity_previous)
                 _undamped_velocity_update(first, last, dt, flat_velocity,
