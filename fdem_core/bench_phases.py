@@ -65,9 +65,9 @@ def _element_loop_phase(repeats, with_cie, with_gather, step, position, velocity
                         point_dm_max, point_slip, point_traction, point_separation,
                         point_released, cie_failure_step, cie_failure_mode, cie_released,
                         cie_fracture_energy, cie_friction_energy, cie_elastic_energy,
-                        cie_damping_power, cie_damping_energy, cie_force, node_elem_ptr,
+                        cie_damping_power, cie_damping_energy, cie_pair_force, node_elem_ptr,
                         node_elem_entry, node_elem_four, node_cie_ptr, node_cie_entry,
-                        own_corner, node_cie_pair, element_corners, cie_corners,
+                        own_corner, node_cie_pair, element_corners, cie_pair_forces,
                         internal_force):
     # The driver's element loop (step 3 of _advance), part by part: the elements of each
     # block, then (with_cie) its CIEs, then (with_gather) the gather of the part's nodes and
@@ -93,18 +93,18 @@ def _element_loop_phase(repeats, with_cie, with_gather, step, position, velocity
                                 point_traction, point_separation, point_released,
                                 cie_failure_step, cie_failure_mode, cie_released,
                                 cie_fracture_energy, cie_friction_energy, cie_elastic_energy,
-                                cie_damping_power, cie_damping_energy, dt, cie_force, False)
+                                cie_damping_power, cie_damping_energy, dt, cie_pair_force, False)
             if with_gather:
                 for r in range(part_run_ptr[part], part_run_ptr[part + 1]):
                     _gathered_forces(node_runs[r, 0], node_runs[r, 1], node_elem_ptr,
                                      node_elem_entry, node_elem_four, node_cie_ptr,
                                      node_cie_entry, own_corner, node_cie_pair,
-                                     element_corners, cie_corners, internal_force)
+                                     element_corners, cie_pair_forces, internal_force)
         if with_gather:
             for r in prange(part_run_ptr[n_parts], part_run_ptr[n_parts + 1]):
                 _gathered_forces(node_runs[r, 0], node_runs[r, 1], node_elem_ptr,
                                  node_elem_entry, node_elem_four, node_cie_ptr, node_cie_entry,
-                                 own_corner, node_cie_pair, element_corners, cie_corners,
+                                 own_corner, node_cie_pair, element_corners, cie_pair_forces,
                                  internal_force)
 
 
@@ -264,10 +264,10 @@ def phase_times(sim, repeats: int = 20) -> dict:
         st.point_traction, st.point_separation, st.point_released, st.cie_failure_step,
         st.cie_failure_mode, st.cie_released, st.cie_fracture_energy, st.cie_friction_energy,
         st.cie_elastic_energy, st.cie_damping_power, sim._cie_damping_energy.copy(),
-        st.cie_force, sim._node_elem_ptr, sim._node_elem_entry,
+        st.cie_pair_force, sim._node_elem_ptr, sim._node_elem_entry,
         sim._node_elem_four.reshape(-1), sim._node_cie_ptr, sim._node_cie_entry,
         sim._own_corner, sim._node_cie_pair.reshape(-1), scratch_force.reshape(-1),
-        st.cie_force.reshape(-1), np.zeros(sim._internal_force.size))
+        st.cie_pair_force.reshape(-1), np.zeros(sim._internal_force.size))
     # The CIEs' and the gather's shares are differences of timings of the driver's element
     # loop with and without them: the three variants take turns, and the least disturbed round
     # of each is used, so that other work on the machine does not land in one of them.

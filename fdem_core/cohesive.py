@@ -361,7 +361,7 @@ def _cie_forces(first, last, step, position, velocity, cie_nodes, cie_weight, kn
                 point_slip, point_traction, point_separation, point_released,
                 cie_failure_step, cie_failure_mode, cie_released,
                 cie_fracture_energy, cie_friction_energy, cie_elastic_energy, cie_damping_power,
-                cie_damping_energy, dt, cie_force, record):
+                cie_damping_energy, dt, cie_pair_force, record):
     """Internal nodal forces and state update of CIEs ``first`` to ``last - 1`` for one step.
 
     Writes only slots ``first:last`` of every state/output array, so the driver can run blocks
@@ -396,8 +396,9 @@ def _cie_forces(first, last, step, position, velocity, cie_nodes, cie_weight, kn
         See :class:`CohesiveState`; updated in place.
     cie_damping_energy : (n_cie,) float64
         Damping energy (J/m), to which each CIE's damping power times ``dt`` (s) is added.
-    cie_force : (n_cie, 4, 2) float64
-        Output: internal force (N/m) on each corner, in the order of ``cie_nodes``.
+    cie_pair_force : (n_cie, 2, 2) float64
+        Output: internal force (N/m) on face B's node of each node pair, ``(b0, b1)``; face
+        A's node, ``a0`` or ``a1``, carries its negative (see :class:`CohesiveState`).
     record : bool
         Write the tractions, the stored energy and the damping power of the CIEs whose points
         are both intact and below the initiation surface (most CIEs, most steps). Their traction
@@ -480,9 +481,9 @@ def _cie_forces(first, last, step, position, velocity, cie_nodes, cie_weight, kn
     for c in range(np.uint64(first), np.uint64(last)):
         if cie_released[c] != 0:
             # the faces now interact by contact only
-            for corner in range(4):
-                cie_force[c, corner, 0] = 0.0
-                cie_force[c, corner, 1] = 0.0
+            for k in range(2):
+                cie_pair_force[c, k, 0] = 0.0
+                cie_pair_force[c, k, 1] = 0.0
             cie_elastic_energy[c] = 0.0
             cie_damping_power[c] = 0.0
             n_changed += _changes_surfaces(c, step, cie_failure_step, cie_released,
@@ -547,14 +548,10 @@ def _cie_forces(first, last, step, position, velocity, cie_nodes, cie_weight, kn
                 fy0 = weight * (tn0 * ny + ts0 * ty)
                 fx1 = weight * (tn1 * nx + ts1 * tx)
                 fy1 = weight * (tn1 * ny + ts1 * ty)
-                cie_force[c, 0, 0] = -fx0
-                cie_force[c, 0, 1] = -fy0
-                cie_force[c, 3, 0] = fx0
-                cie_force[c, 3, 1] = fy0
-                cie_force[c, 1, 0] = -fx1
-                cie_force[c, 1, 1] = -fy1
-                cie_force[c, 2, 0] = fx1
-                cie_force[c, 2, 1] = fy1
+                cie_pair_force[c, 0, 0] = fx0
+                cie_pair_force[c, 0, 1] = fy0
+                cie_pair_force[c, 1, 0] = fx1
+                cie_pair_force[c, 1, 1] = fy1
                 continue
 
         general[n_general] = c
@@ -701,9 +698,9 @@ def _cie_forces(first, last, step, position, velocity, cie_nodes, cie_weight, kn
                                                 - (fracture_0 + fracture_1))
             cie_elastic_energy[c] = 0.0
             cie_damping_power[c] = 0.0
-            for corner in range(4):
-                cie_force[c, corner, 0] = 0.0
-                cie_force[c, corner, 1] = 0.0
+            for k in range(2):
+                cie_pair_force[c, k, 0] = 0.0
+                cie_pair_force[c, k, 1] = 0.0
             for k in range(2):
                 point_traction[c, k, 0] = 0.0
                 point_traction[c, k, 1] = 0.0
@@ -738,15 +735,11 @@ def _cie_forces(first, last, step, position, velocity, cie_nodes, cie_weight, kn
         cie_elastic_energy[c] = weight * (psi_0 + psi_1)
         cie_damping_power[c] = damping_power
         cie_damping_energy[c] += damping_power * dt
-        # f_int = dpsi/dx: +F on face B, -F on face A; corners (a0, a1, b1, b0)
-        cie_force[c, 0, 0] = -force_x0
-        cie_force[c, 0, 1] = -force_y0
-        cie_force[c, 3, 0] = force_x0
-        cie_force[c, 3, 1] = force_y0
-        cie_force[c, 1, 0] = -force_x1
-        cie_force[c, 1, 1] = -force_y1
-        cie_force[c, 2, 0] = force_x1
-        cie_force[c, 2, 1] = force_y1
+        # f_int = dpsi/dx: +F on face B, -F on face A (only +F is stored)
+        cie_pair_force[c, 0, 0] = force_x0
+        cie_pair_force[c, 0, 1] = force_y0
+        cie_pair_force[c, 1, 0] = force_x1
+        cie_pair_force[c, 1, 1] = force_y1
         n_changed += _changes_surfaces(c, step, cie_failure_step, cie_released, point_released)
     return n_changed
 
@@ -760,7 +753,7 @@ def _cohesive_forces_serial(step, position, velocity, cie_nodes, cie_weight, kn0
                             point_dm_max, point_slip, point_traction, point_separation,
                             point_released, cie_failure_step, cie_failure_mode, cie_released,
                             cie_fracture_energy, cie_friction_energy, cie_elastic_energy,
-                            cie_damping_power, cie_force):
+                            cie_damping_power, cie_pair_force):
     """All CIEs in one call of :func:`_cie_forces` (for tests and small runs)."""
     _cie_forces(0, cie_nodes.shape[0], step, position, velocity, cie_nodes, cie_weight, kn0,
                 ks0, tensile_strength, cohesion, tan_friction_angle, fracture_energy_1,
@@ -770,7 +763,7 @@ def _cohesive_forces_serial(step, position, velocity, cie_nodes, cie_weight, kn0
                 point_dm_max, point_slip, point_traction, point_separation,
                 point_released, cie_failure_step, cie_failure_mode, cie_released,
                 cie_fracture_energy, cie_friction_energy, cie_elastic_energy,
-                cie_damping_power, np.zeros(cie_nodes.shape[0]), 0.0, cie_force, True)
+                cie_damping_power, np.zeros(cie_nodes.shape[0]), 0.0, cie_pair_force, True)
 
 
 @njit(cache=True)
@@ -998,8 +991,11 @@ class CohesiveState:
         Current stored elastic energy (J/m).
     cie_damping_power : (n_cie,) float64
         Current damping power (W/m), >= 0.
-    cie_force : (n_cie, 4, 2) float64
-        Internal nodal forces (N/m) of the last step, corners in the order of ``cie_nodes``.
+    cie_pair_force : (n_cie, 2, 2) float64
+        Internal nodal force (N/m) of the last step on face B's node of each node pair,
+        ``(b0, b1)``; face A's node carries its negative (the forces of a CIE sum to zero pair
+        by pair). Half the corner forces, half the memory traffic: the time-step driver's
+        gather adds or subtracts them. :meth:`corner_force` gives all four corners.
     """
 
     point_initiated: np.ndarray
@@ -1019,7 +1015,7 @@ class CohesiveState:
     cie_friction_energy: np.ndarray
     cie_elastic_energy: np.ndarray
     cie_damping_power: np.ndarray
-    cie_force: np.ndarray
+    cie_pair_force: np.ndarray
 
     @classmethod
     def empty(cls, n_cie):
@@ -1047,7 +1043,7 @@ class CohesiveState:
             cie_friction_energy=np.zeros(n),
             cie_elastic_energy=np.zeros(n),
             cie_damping_power=np.zeros(n),
-            cie_force=np.zeros((n, 4, 2)),
+            cie_pair_force=np.zeros((n, 2, 2)),
         )
 
     @property
@@ -1065,6 +1061,12 @@ class CohesiveState:
         """True for CIEs whose two points are fully damaged (n_cie,) bool."""
         return self.cie_failure_step >= 0
 
+    def corner_force(self) -> np.ndarray:
+        """Internal nodal force (N/m) of the last step on each corner, in the order of
+        ``cie_nodes`` ``(a0, a1, b1, b0)``, shape (n_cie, 4, 2)."""
+        face_b = self.cie_pair_force
+        return np.stack([-face_b[:, 0], -face_b[:, 1], face_b[:, 1], face_b[:, 0]], axis=1)
+
     def validate(self, n_cie=None):
         """Check every field's dtype and shape; raise TypeError/ValueError naming it."""
         n = self.n_cie if n_cie is None else n_cie
@@ -1081,7 +1083,7 @@ class CohesiveState:
             "cie_friction_energy": (np.float64, (n,)),
             "cie_elastic_energy": (np.float64, (n,)),
             "cie_damping_power": (np.float64, (n,)),
-            "cie_force": (np.float64, (n, 4, 2)),
+            "cie_pair_force": (np.float64, (n, 2, 2)),
         })
         for name, (dtype, shape) in expected.items():
             array = getattr(self, name)
@@ -1176,7 +1178,7 @@ def cohesive_forces(position, velocity, cie_nodes, cie_weight, kn0, ks0, params,
     -------
     (n_cie, 4, 2) ndarray
         Internal force (N/m) on each corner in the order of ``cie_nodes`` (a copy of
-        ``state.cie_force``). Their sum over a CIE is zero.
+        ``state.corner_force()``). Their sum over a CIE is zero.
     """
     if not isinstance(params, CohesiveLaw):
         raise TypeError(f"params must be a CohesiveLaw, got {type(params).__name__}")
@@ -1227,8 +1229,8 @@ def cohesive_forces(position, velocity, cie_nodes, cie_weight, kn0, ks0, params,
         state.point_separation, state.point_released, state.cie_failure_step,
         state.cie_failure_mode, state.cie_released, state.cie_fracture_energy,
         state.cie_friction_energy, state.cie_elastic_energy, state.cie_damping_power,
-        state.cie_force)
-    return state.cie_force.copy()
+        state.cie_pair_force)
+    return state.corner_force()
 
 
 class TractionSeparationPath(NamedTuple):

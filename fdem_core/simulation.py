@@ -124,17 +124,34 @@ def _first_entries(ptr: np.ndarray, entry: np.ndarray, width: int) -> np.ndarray
     return table
 
 
+def _cie_pair_slots(entry: np.ndarray) -> np.ndarray:
+    """CIE corner entries ``4 * cie + corner`` as signed pair slots ``4 * cie + 2 * pair +
+    sign``, the driver's CIE entries.
+
+    A CIE stores one force per node pair (:class:`fdem_core.cohesive.CohesiveState`): pair 0
+    is ``(a0, b0)`` (corners 0 and 3), pair 1 ``(a1, b1)`` (corners 1 and 2), and face A's
+    corners (0 and 1, sign 1) carry its negative. ``slot // 4`` is still the CIE.
+    """
+    corner = entry % 4
+    pair = (corner == 1) | (corner == 2)
+    face_a = corner < 2
+    return (entry - corner + 2 * pair + face_a).astype(np.int64)
+
+
 def _two_slot_incidence(ptr: np.ndarray, entry: np.ndarray):
     """The CSR map of :func:`_incidence` as two slots per node, where no node has more entries.
 
-    Returns (n_nodes, 2) int64: each node's entries in their CSR order, 0 in an unused slot
-    (how many are used is ``ptr[i + 1] - ptr[i]``); empty, with ``n_nodes = 0``, if a node has
-    more than two entries.
+    Returns (n_nodes, 2) int32: each node's entries in their CSR order, -1 in an unused slot;
+    empty, with ``n_nodes = 0``, if a node has more than two entries or an entry does not fit
+    in an int32. (Four bytes a slot: the breakable gather reads the table every step.)
     """
     count = np.diff(ptr)
-    if len(count) and count.max() > 2:
-        return np.zeros((0, 2), dtype=np.int64)
-    return _first_entries(ptr, entry, 2)
+    if len(count) and (count.max() > 2 or entry.max(initial=0) > np.iinfo(np.int32).max):
+        return np.zeros((0, 2), dtype=np.int32)
+    table = np.full((len(count), 2), -1, dtype=np.int32)
+    slot = np.arange(len(entry)) - np.repeat(ptr[:-1], count)
+    table[np.repeat(np.arange(len(count)), count), slot] = entry
+    return table
 
 
 def _segment_fans(mesh: Mesh, seg_nodes: np.ndarray, seg_element: np.ndarray):
@@ -280,7 +297,8 @@ class Simulation:
                 self.ks0[chosen] = ks0
         self.cie_state = CohesiveState.empty(c)
         self._cie_damping_energy = np.zeros(c)
-        self._node_cie_ptr, self._node_cie_entry = _incidence(cn, n)
+        self._node_cie_ptr, corner_entry = _incidence(cn, n)
+        self._node_cie_entry = _cie_pair_slots(corner_entry)
         # Every node its own element's corner and the corner of at most two CIEs (breakable
         # meshes): the gather reads no element incidence, and the CIE entries from two slots.
         # (It reads both slots of every node, so there must be a CIE force to read: a mesh of
@@ -860,7 +878,7 @@ class Simulation:
                 st.cie_failure_mode,
                 st.cie_released, st.cie_fracture_energy, st.cie_friction_energy,
                 st.cie_elastic_energy, st.cie_damping_power, self._cie_damping_energy,
-                st.cie_force, self._cie_block_start,
+                st.cie_pair_force, self._cie_block_start,
                 self._part_block_start, self._part_run_ptr, self._node_runs,
                 self._contact_nodes, self._contact_block_start, self._contact_tributary,
                 self._contact_size, self._contact_body, self._contact_velocity_previous,

@@ -268,26 +268,29 @@ def gather_parts(node_elem_ptr, node_elem_entry, node_cie_ptr, node_cie_entry, c
 
 @njit(cache=True, inline="always")
 def _gathered_forces(first, last, node_elem_ptr, node_elem_entry, node_elem_four, node_cie_ptr,
-                     node_cie_entry, own_corner, node_cie_pair, element_corners, cie_corners,
+                     node_cie_entry, own_corner, node_cie_pair, element_corners, cie_pair_forces,
                      internal_force):
     """Internal force (N/m) on nodes ``first <= i < last``: their elements' and CIEs' corner
     forces, gathered in a fixed order (no scatter-add, so the sum is the same whatever the
-    thread count). An entry is ``4 * item + corner``.
+    thread count). An element entry is ``4 * element + corner``; a CIE entry is a *signed pair
+    slot* ``4 * cie + 2 * pair + sign`` (:func:`fdem_core.simulation._cie_pair_slots`): the
+    node's force is ``cie_pair_force[cie, pair]``, subtracted where ``sign`` is 1 (face A).
+    ``f - F`` is ``f + (-F)`` in IEEE arithmetic: the sum of the corner forces, bit for bit.
 
-    ``element_corners``, ``cie_corners``, ``internal_force``, ``node_cie_pair`` and
+    ``element_corners``, ``cie_pair_forces``, ``internal_force``, ``node_cie_pair`` and
     ``node_elem_four`` are the flat (C-order) views of ``element_force`` (n_element, 4, 2),
-    ``cie_force`` (n_cie, 4, 2), the internal force (n_node, 2) and the (n_node, 2) and
+    ``cie_pair_force`` (n_cie, 2, 2), the internal force (n_node, 2) and the (n_node, 2) and
     (n_node, 4) tables below, made once by the caller (a reshape is a call into Numba's
     runtime: made per block, the views cost 1.5 % of a step).
 
     ``own_corner``: node ``i`` is corner ``i % 4`` of element ``i // 4`` and of no other, and
     the corner of at most two CIEs (a breakable mesh from
     :func:`fdem_core.mesh.insert_cohesive_elements`). Its element entry is then ``i``, and its
-    CIE entries are the first ``node_cie_ptr[i + 1] - node_cie_ptr[i]`` of ``node_cie_pair[i]``
-    (the entries of the incidence, in its order; the others are 0): both slots are read and the
-    missing ones left out by a select, not a branch. The same sum as the general gather, bit
-    for bit; it does not stall on a count that changes from node to node (a quarter of the
-    nodes of a disc mesh have one CIE, the others two), and costs half as much.
+    CIE slots are ``node_cie_pair[i]`` (int32, in the incidence's order, -1 where unused): both
+    are read and an unused one left out by a select, not a branch, so the gather neither reads
+    the incidence's pointers nor stalls on a count that changes from node to node (a quarter of
+    the nodes of a disc mesh have one CIE, the others two). The same sum as the general
+    gather, bit for bit, at half its cost.
 
     Otherwise (nodes shared by elements) a node's first four element entries are read from
     ``node_elem_four`` (n_node, 4), in the incidence's order with 0 in the unused slots, and
@@ -305,22 +308,29 @@ def _gathered_forces(first, last, node_elem_ptr, node_elem_entry, node_elem_four
     if own_corner:
         own = element_corners[2 * first:2 * last]
         pair = node_cie_pair[2 * first:2 * last]
-        block_cie_ptr = node_cie_ptr[first:last + 1]
         for j in range(last - first):
-            entry_0 = 2 * pair[2 * j]
-            entry_1 = 2 * pair[2 * j + 1]
-            x0 = cie_corners[entry_0]
-            y0 = cie_corners[entry_0 + 1]
-            x1 = cie_corners[entry_1]
-            y1 = cie_corners[entry_1 + 1]
+            slot_0 = np.int64(pair[2 * j])
+            slot_1 = np.int64(pair[2 * j + 1])
+            # (an unused slot, -1, reads the first pair force, then left out)
+            entry_0 = 2 * (max(slot_0, 0) >> 1)
+            entry_1 = 2 * (max(slot_1, 0) >> 1)
+            x0 = cie_pair_forces[entry_0]
+            y0 = cie_pair_forces[entry_0 + 1]
+            x1 = cie_pair_forces[entry_1]
+            y1 = cie_pair_forces[entry_1 + 1]
             # (0.0 + f, as the general gather starts: the same sign of a zero)
             fx = 0.0 + own[2 * j]
             fy = 0.0 + own[2 * j + 1]
-            n = block_cie_ptr[j + 1] - block_cie_ptr[j]
-            fx = fx + x0 if n >= 1 else fx
-            fy = fy + y0 if n >= 1 else fy
-            fx = fx + x1 if n >= 2 else fx
-            fy = fy + y1 if n >= 2 else fy
+            face_a_0 = (slot_0 & 1) == 1
+            face_a_1 = (slot_1 & 1) == 1
+            sum_x = fx - x0 if face_a_0 else fx + x0
+            sum_y = fy - y0 if face_a_0 else fy + y0
+            fx = sum_x if slot_0 >= 0 else fx
+            fy = sum_y if slot_0 >= 0 else fy
+            sum_x = fx - x1 if face_a_1 else fx + x1
+            sum_y = fy - y1 if face_a_1 else fy + y1
+            fx = sum_x if slot_1 >= 0 else fx
+            fy = sum_y if slot_1 >= 0 else fy
             block_force[2 * j] = fx
             block_force[2 * j + 1] = fy
         return
@@ -354,9 +364,14 @@ def _gathered_forces(first, last, node_elem_ptr, node_elem_entry, node_elem_four
             fx += element_corners[entry]
             fy += element_corners[entry + 1]
         for q in range(block_cie_ptr[j], block_cie_ptr[j + 1]):
-            entry = 2 * node_cie_entry[q]
-            fx += cie_corners[entry]
-            fy += cie_corners[entry + 1]
+            slot = node_cie_entry[q]
+            entry = 2 * (slot >> 1)
+            if slot & 1:
+                fx -= cie_pair_forces[entry]
+                fy -= cie_pair_forces[entry + 1]
+            else:
+                fx += cie_pair_forces[entry]
+                fy += cie_pair_forces[entry + 1]
         block_force[2 * j] = fx
         block_force[2 * j + 1] = fy
 
@@ -548,7 +563,7 @@ def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild, first_is_n
              point_slip, point_traction, point_separation, point_released,
              cie_failure_step, cie_failure_mode, cie_released,
              cie_fracture_energy, cie_friction_energy, cie_elastic_energy, cie_damping_power,
-             cie_damping_energy, cie_force, cie_block_start,
+             cie_damping_energy, cie_pair_force, cie_block_start,
              part_block_start, part_run_ptr, node_runs,
              contact_nodes, contact_block_start, contact_tributary, contact_size,
              contact_body, contact_velocity_previous, contact_index, node_origin,
@@ -597,7 +612,7 @@ def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild, first_is_n
     flat_contact_force = contact_force.reshape(-1)
     flat_internal_force = internal_force.reshape(-1)
     element_corners = element_force.reshape(-1)
-    cie_corners = cie_force.reshape(-1)
+    cie_pair_forces = cie_pair_force.reshape(-1)
     flat_node_cie_pair = node_cie_pair.reshape(-1)
     flat_node_elem_four = node_elem_four.reshape(-1)
     n_node_blocks = (n_nodes + BLOCK - 1) // BLOCK
@@ -696,12 +711,12 @@ def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild, first_is_n
                     point_dm_max, point_slip, point_traction, point_separation, point_released,
                     cie_failure_step, cie_failure_mode, cie_released, cie_fracture_energy,
                     cie_friction_energy, cie_elastic_energy, cie_damping_power,
-                    cie_damping_energy, dt, cie_force, record)
+                    cie_damping_energy, dt, cie_pair_force, record)
             for r in range(part_run_ptr[part], part_run_ptr[part + 1]):
                 _gathered_forces(node_runs[r, 0], node_runs[r, 1], node_elem_ptr,
                                  node_elem_entry, flat_node_elem_four, node_cie_ptr,
                                  node_cie_entry, own_corner, flat_node_cie_pair,
-                                 element_corners, cie_corners, flat_internal_force)
+                                 element_corners, cie_pair_forces, flat_internal_force)
             n_changed += changed
         # The boundary nodes (about 1 % of the nodes, in runs of one or two; in parallel even
         # so: their corner forces come from other cores' parts, a cache miss each, and a
@@ -709,7 +724,7 @@ def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild, first_is_n
         for r in prange(part_run_ptr[n_parts], part_run_ptr[n_parts + 1]):
             _gathered_forces(node_runs[r, 0], node_runs[r, 1], node_elem_ptr, node_elem_entry,
                              flat_node_elem_four, node_cie_ptr, node_cie_entry, own_corner,
-                             flat_node_cie_pair, element_corners, cie_corners,
+                             flat_node_cie_pair, element_corners, cie_pair_forces,
                              flat_internal_force)
         # 4. Contact forces. Every contact force acts on a contact node (slaves, the ends of
         # active segments, wall contacts), so only those entries are cleared; the others stay

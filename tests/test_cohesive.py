@@ -606,7 +606,7 @@ def test_undamped_kernel_ignores_velocity():
     undamped = states["undamped"]
     assert np.any(undamped.cie_failure_step >= 0)
     assert np.any((undamped.point_initiated == 0).all(axis=1))
-    assert np.abs(undamped.cie_force).max() > 0 and np.isfinite(undamped.cie_force).all()
+    assert np.abs(undamped.cie_pair_force).max() > 0 and np.isfinite(undamped.cie_pair_force).all()
     for name in undamped.__dataclass_fields__:
         np.testing.assert_array_equal(getattr(undamped, name), getattr(states["at rest"], name),
                                       err_msg=name)
@@ -619,7 +619,7 @@ def test_undamped_kernel_ignores_velocity():
     undamped_now = CohesiveState.empty(n_cie)
     cohesive_forces(position, velocity, nodes, weight, kn0, ks0, make_law(), undamped_now, 0)
     assert np.all(damped.cie_damping_power > 0)
-    assert not np.array_equal(damped.cie_force, undamped_now.cie_force)
+    assert not np.array_equal(damped.cie_pair_force, undamped_now.cie_pair_force)
 
 
 def test_wrappers_check_arguments():

@@ -451,21 +451,58 @@ def test_contact_that_starts_inside_a_call_reads_the_same_previous_velocities():
 
 
 def test_the_two_slot_incidence_keeps_each_nodes_entries_in_order_or_is_empty():
-    """The breakable gather reads a node's CIE entries from two slots: the CSR entries in their
-    order, 0 in an unused slot; a node with three entries leaves the general gather in charge."""
+    """The breakable gather reads a node's CIE entries from two int32 slots: the CSR entries in
+    their order, -1 in an unused slot; a node with three entries (or an entry beyond int32)
+    leaves the general gather in charge."""
     from fdem_core.simulation import _two_slot_incidence
 
     ptr = np.array([0, 0, 1, 3, 5])
     entry = np.array([7, 9, 4, 12, 2])
     pair = _two_slot_incidence(ptr, entry)
-    np.testing.assert_array_equal(pair, [[0, 0], [7, 0], [9, 4], [12, 2]])
+    assert pair.dtype == np.int32
+    np.testing.assert_array_equal(pair, [[-1, -1], [7, -1], [9, 4], [12, 2]])
     pair = _two_slot_incidence(np.array([0, 1, 4]), np.array([3, 5, 6, 8]))
     assert pair.shape == (0, 2)
+    assert _two_slot_incidence(np.array([0, 1]), np.array([2 ** 31])).shape == (0, 2)
     mesh = _breakable_discs(1)
     sim = fc.Simulation(mesh)
     counts = np.diff(sim._node_cie_ptr)
     assert sim._own_corner and set(counts) == {1, 2}  # both kinds of node, as in a disc
     assert sim._node_cie_pair.shape == (mesh.n_nodes, 2)
+
+
+def test_cie_entries_name_the_pair_force_and_its_sign():
+    """A CIE stores the force on face B of each node pair; the driver's CIE entries say which
+    pair and whether the corner is on face A (subtracted): corners (a0, a1, b1, b0) are pairs
+    0, 1, 1, 0 with face A signs 1, 1, 0, 0, and ``slot // 4`` stays the CIE."""
+    from fdem_core.simulation import _cie_pair_slots
+
+    entry = np.array([0, 1, 2, 3, 4 * 7, 4 * 7 + 1, 4 * 7 + 2, 4 * 7 + 3])
+    slot = _cie_pair_slots(entry)
+    np.testing.assert_array_equal(slot // 4, entry // 4)
+    np.testing.assert_array_equal((slot // 2) % 2, [0, 1, 1, 0] * 2)  # pair
+    np.testing.assert_array_equal(slot % 2, [1, 1, 0, 0] * 2)  # face A
+
+
+def test_the_breakable_gather_sums_element_and_cie_corner_forces_in_incidence_order():
+    """The internal force of a breakable model (both gathers) must be the serial assembly, bit
+    for bit: each node's element corner force, then the corner forces of its CIEs
+    (``CohesiveState.corner_force``, face A the negative of face B) in CIE order. A sign or a
+    pair read wrong from the pair forces fails it."""
+    mesh = _breakable_discs(2)
+    for own_corner in (True, False):
+        sim = fc.Simulation(mesh)
+        sim._own_corner = own_corner
+        if not own_corner:
+            sim._node_elem_four = _first_entries(sim._node_elem_ptr, sim._node_elem_entry, 4)
+        rng = np.random.default_rng(21)
+        sim.velocity[:] = 0.05 * rng.standard_normal(sim.velocity.shape)
+        sim.run(120)
+        corner = sim.cie_state.corner_force()
+        assert np.abs(corner).max() > 0.0
+        expected = assemble_nodal(mesh.element_nodes, sim.element_force, mesh.n_nodes)
+        np.add.at(expected, mesh.cie_nodes.ravel(), corner.reshape(-1, 2))
+        np.testing.assert_array_equal(sim._internal_force, expected)
 
 
 def test_a_replaced_node_array_the_driver_cannot_read_in_place_is_refused():

@@ -148,7 +148,7 @@ def test_rigid_rotation_is_stress_free(breakable):
         if breakable:
             st = sim.cie_state
             assert np.abs(st.point_separation).max() <= 1e-12 * element_size
-            assert np.abs(st.cie_force).max() < 1e-10 * E * element_size
+            assert np.abs(st.cie_pair_force).max() < 1e-10 * E * element_size
             assert not st.point_initiated.any()
             assert np.all(st.point_damage == 0.0)
 
