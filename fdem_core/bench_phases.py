@@ -45,8 +45,9 @@ from numba import njit, prange
 from .bulk import _quad_forces
 from .cohesive import _cie_forces
 from .contact import _build_candidates, _segment_contacts, _wall_contacts
-from .solver import (BLOCK, _clear_contact_forces, _contact_node_bookkeeping, _dashpot_works,
-                     _gathered_forces, _scatter_pair_forces, _undamped_velocity_update,
+from .solver import (BLOCK, _clear_contact_forces, _contact_node_bookkeeping,
+                     _contact_velocity_update, _dashpot_works, _gathered_forces,
+                     _keep_contact_previous, _scatter_pair_forces, _undamped_velocity_update,
                      _wall_forces_on_nodes)
 
 __all__ = ["phase_times"]
@@ -139,7 +140,8 @@ def _narrow_phase(repeats, dt, position, velocity, mass, contact_nodes, contact_
 
 
 @njit(parallel=True, cache=True)
-def _contact_bookkeeping_phase(repeats, contact_nodes, contact_force, pair_start, pair_count,
+def _contact_bookkeeping_phase(repeats, contact_nodes, contact_index, contact_force, pair_start,
+                               pair_count,
                                pair_node, pair_segment, pair_xi, pair_state, pair_force,
                                pair_dissipation, pair_ft_old, pair_ft_new,
                                node_contact_dissipation, wall_node_state, wall_node_force,
@@ -153,11 +155,11 @@ def _contact_bookkeeping_phase(repeats, contact_nodes, contact_force, pair_start
         for b in prange((n_contact + BLOCK - 1) // BLOCK):
             first = b * BLOCK
             last = min(first + BLOCK, n_contact)
-            _clear_contact_forces(first, last, contact_nodes, contact_force)
+            _clear_contact_forces(first, last, contact_force)
             _contact_node_bookkeeping(first, last, contact_nodes, pair_start, pair_dissipation,
                                       pair_ft_old, pair_ft_new, wall_node_state,
                                       wall_node_dissipation, node_contact_dissipation)
-        _scatter_pair_forces(pair_count, contact_nodes, pair_node, pair_segment, pair_xi,
+        _scatter_pair_forces(pair_count, contact_index, pair_node, pair_segment, pair_xi,
                              pair_state, pair_force, contact_force)
         if wall_force.shape[0] > 0:
             _wall_forces_on_nodes(contact_nodes, wall_node_state, wall_ft_old, wall_ft_new,
@@ -172,13 +174,13 @@ def _dashpot_phase(repeats, *args):
 
 
 @njit(parallel=True, cache=True)
-def _integration_phase(repeats, dt, position, velocity, mass, contact_force, internal_force):
-    # The driver's two node loops (move, velocity update without local damping), on scratch
-    # copies, as in a step that does not record (the previous velocities are then kept for the
-    # supports and, in a step with contact, the contact nodes only: left out here).
+def _integration_phase(repeats, dt, position, velocity, mass, contact_nodes, contact_block_start,
+                       contact_velocity_previous, contact_force, internal_force):
+    # The driver's two node loops (move, velocity update without local damping: every node as
+    # if without contact, then the contact nodes, from their kept previous velocities), on
+    # scratch copies, as in a step with contact that does not record.
     n_nodes = position.shape[0]
     flat_velocity = velocity.reshape(-1)
-    flat_contact_force = contact_force.reshape(-1)
     flat_internal_force = internal_force.reshape(-1)
     for _ in range(repeats):
         for i in prange(n_nodes):
@@ -187,9 +189,13 @@ def _integration_phase(repeats, dt, position, velocity, mass, contact_force, int
         for b in prange((n_nodes + BLOCK - 1) // BLOCK):
             first = b * BLOCK
             last = min(first + BLOCK, n_nodes)
+            _keep_contact_previous(contact_block_start[b], contact_block_start[b + 1],
+                                   contact_nodes, velocity, contact_velocity_previous)
             _undamped_velocity_update(first, last, dt, flat_velocity, flat_velocity, mass,
-                                      flat_contact_force, False, flat_contact_force,
-                                      flat_internal_force, False)
+                                      flat_velocity, False, flat_internal_force, False)
+            _contact_velocity_update(contact_block_start[b], contact_block_start[b + 1], dt,
+                                     contact_nodes, contact_velocity_previous, contact_force,
+                                     velocity, mass, velocity, False, internal_force)
 
 
 #: Shortest timed interval (s). The CPU time of a thread other than the caller is brought up
@@ -310,7 +316,8 @@ def phase_times(sim, repeats: int = 20) -> dict:
     out["pairs"] = int(_build_candidates(*args))
     out["contact_broad"] = _timed(_broad_phase, repeats, *args)
     out["contact_bookkeeping"] = _timed(
-        _contact_bookkeeping_phase, repeats, sim._contact_nodes, sim._contact_force.copy(),
+        _contact_bookkeeping_phase, repeats, sim._contact_nodes, sim._contact_index,
+        sim._contact_force.copy(),
         sim._pair_start, max(int(sim._pair_count[0]), 0), sim._pair_node, sim._pair_segment,
         sim._pair_xi, sim._pair_state, sim._pair_force, sim._pair_dissipation,
         sim._pair_ft_old.copy(), sim._pair_ft_new, sim._node_contact_dissipation.copy(),
@@ -325,6 +332,7 @@ def phase_times(sim, repeats: int = 20) -> dict:
         sim._wall_node_dissipation.copy(), sim._wall_node_state,
         sim._node_contact_dissipation.copy())
     out["integration"] = _timed(_integration_phase, repeats, 0.0, sim.position.copy(),
-                                sim.velocity.copy(), sim.mass, sim._contact_force,
-                                sim._internal_force)
+                                sim.velocity.copy(), sim.mass, sim._contact_nodes,
+                                sim._contact_block_start, sim._contact_velocity_previous.copy(),
+                                sim._contact_force, sim._internal_force)
     return out

@@ -200,8 +200,8 @@ class BiaxialTest:
             sign = -1.0 if wall == BOTTOM else 1.0
             # (a band node pressing on the wall adds to the wall's force what it takes from
             # the node's: both cancel, as the membrane's own load should)
-            force += sign * float(self.sim._contact_force[self.membrane.end_nodes(platen),
-                                                          1].sum())
+            force += sign * float(self.sim.contact_force[self.membrane.end_nodes(platen),
+                                                         1].sum())
         return force
 
     def membrane_axial_force(self) -> float:
@@ -261,7 +261,7 @@ class BiaxialTest:
         Minus the x component of the contact forces on the band's nodes (particles pressing
         on the band, and band nodes pressing on particle faces), towards the outside positive.
         """
-        contact = self.sim._contact_force
+        contact = self.sim.contact_force
         return [float(-sign * contact[np.concatenate([self.membrane.inner_nodes[side],
                                                       self.membrane.outer_nodes[side]]),
                                       0].sum())

@@ -253,7 +253,6 @@ class Simulation:
         self.applied_force = np.zeros((n, 2))
         self._reaction_previous = np.zeros((n, 2))
         self._internal_force = np.zeros((n, 2))
-        self._contact_force = np.zeros((n, 2))
 
         # Bulk elements.
         self.shape_gradient, self.element_area, self.hourglass_vector = bulk_geometry(
@@ -439,9 +438,16 @@ class Simulation:
                                                         self.seg_nodes, self.seg_active, n)
         self._contact_nodes = np.flatnonzero(self.node_tributary > 0).astype(np.int64)
         self._contact_block_start = _solver.contact_block_ranges(self._contact_nodes, n)
-        # The driver clears the contact forces of contact nodes only (no other node gets any).
-        self._contact_force[self.node_tributary <= 0] = 0.0
         k = len(self._contact_nodes)
+        # The contact force (N/m) of each contact node, in contact-node rows (no other node
+        # gets any); a node that stays on the list keeps its force, one taken off loses it.
+        old_force = getattr(self, "_contact_force", np.zeros((0, 2)))
+        self._contact_force = np.zeros((k, 2))
+        if len(old_force):
+            old_row = np.full(n, -1, dtype=np.int64)
+            old_row[old_nodes] = np.arange(len(old_nodes))
+            source = old_row[self._contact_nodes]
+            self._contact_force[source >= 0] = old_force[source[source >= 0]]
         # What the contact kernels read of each contact node, in contact-node order (read in
         # that order, these rows stream; looked up by node id, each would be a cache miss).
         self._contact_tributary = self.node_tributary[self._contact_nodes]
@@ -799,7 +805,7 @@ class Simulation:
             self.dt = dt
             self.velocity[...], self.velocity_previous[...] = saved[0], saved[1]
             self.fixed = saved[2]
-        return self.applied_force + self._contact_force - self._internal_force
+        return self.applied_force + self.contact_force - self._internal_force
 
     def _advance(self, n_steps, skip_first_move):
         # Small models run faster on one thread (a parallel region costs microseconds per step);
@@ -937,6 +943,14 @@ class Simulation:
         self.wall_clock += time.perf_counter() - start
 
     # ------------------------------------------------------------------ readout
+    @property
+    def contact_force(self) -> np.ndarray:
+        """Contact force (N/m) on each node at the last evaluated step, shape (n_nodes, 2):
+        body-body and wall contacts; zero on nodes off the contact surfaces. A new array."""
+        force = np.zeros((self.mesh.n_nodes, 2))
+        force[self._contact_nodes] = self._contact_force
+        return force
+
     @property
     def time(self) -> float:
         """Simulated time (s) of the current configuration ``x_n``."""

@@ -12,7 +12,8 @@ Central-difference integration with lumped masses. One step ``n`` of :func:`_adv
    of elements is followed by its CIEs (:func:`cie_block_ranges`), whose nodes are then still
    in cache, and each part of a few blocks by the gather of the nodes it alone touches, whose
    corner forces are then still in cache (:func:`gather_parts`);
-4. contact forces (node-to-segment and node-to-wall), scattered serially in pair order;
+4. contact forces (node-to-segment and node-to-wall), scattered serially in pair order into
+   contact-node rows;
 5. external work of walls, applied loads and supports (trapezoidal rule);
 6. ``v_{n+1/2} = v_{n-1/2} + dt (f_ext + f_contact - f_int) / m``; supports and servo walls.
 
@@ -378,23 +379,24 @@ def _gathered_forces(first, last, node_elem_ptr, node_elem_entry, node_elem_four
 
 @njit(cache=True, inline="always")
 def _undamped_velocity_update(first, last, dt, velocity, velocity_previous, mass, applied_force,
-                              has_applied_force, contact_force, internal_force, record):
-    """``v += dt (f_ext + f_contact - f_int) / m`` for nodes ``first <= i < last``, without
-    local damping, every dof as if free (the driver then sets the supported ones); with
-    ``record``, ``v_{n-1/2}`` is kept first.
+                              has_applied_force, internal_force, record):
+    """``v += dt (f_ext + 0.0 - f_int) / m`` for nodes ``first <= i < last``, without local
+    damping, every dof as if free and without contact (the driver then redoes the contact
+    nodes, :func:`_contact_velocity_update`, and sets the supported dofs); with ``record``,
+    ``v_{n-1/2}`` is kept first. (The ``0.0`` is the contact force of a node without contact:
+    written out, it keeps the sign of a zero sum as in the contact nodes' formula.)
 
-    ``velocity``, ``velocity_previous``, ``applied_force``, ``contact_force`` and
-    ``internal_force`` are flat (C-order) views of the (n_node, 2) arrays, made once by the
-    caller (see :func:`_gathered_forces`); ``mass`` is (n_node,). On the block's views, indexed
-    from 0 and without a branch per dof, the compiler turns the loop into vector code,
-    divisions included (each lane is an IEEE division: the same bits as one at a time), 4x as
-    fast as the loop with the supports' and the damping's tests in it. Only where it is inlined
-    into the caller's parallel loop, though: called as a function of its own, the same loop ran
-    3x slower (1 thread, 43200 nodes: 2.9 against 0.9-1.0 ns per node).
+    ``velocity``, ``velocity_previous``, ``applied_force`` and ``internal_force`` are flat
+    (C-order) views of the (n_node, 2) arrays, made once by the caller (see
+    :func:`_gathered_forces`); ``mass`` is (n_node,). On the block's views, indexed from 0 and
+    without a branch per dof, the compiler turns the loop into vector code, divisions included
+    (each lane is an IEEE division: the same bits as one at a time), 4x as fast as the loop
+    with the supports' and the damping's tests in it. Only where it is inlined into the
+    caller's parallel loop, though: called as a function of its own, the same loop ran 3x
+    slower (1 thread, 43200 nodes: 2.9 against 0.9-1.0 ns per node).
     """
     v = velocity[2 * first:2 * last]
     m = mass[first:last]
-    contact = contact_force[2 * first:2 * last]
     internal = internal_force[2 * first:2 * last]
     if record:
         previous = velocity_previous[2 * first:2 * last]
@@ -404,14 +406,36 @@ def _undamped_velocity_update(first, last, dt, velocity, velocity_previous, mass
         applied = applied_force[2 * first:2 * last]
         for j in range(last - first):
             m_j = m[j]
-            v[2 * j] = v[2 * j] + dt * (applied[2 * j] + contact[2 * j] - internal[2 * j]) / m_j
-            v[2 * j + 1] = v[2 * j + 1] + dt * (applied[2 * j + 1] + contact[2 * j + 1]
+            v[2 * j] = v[2 * j] + dt * ((applied[2 * j] + 0.0) - internal[2 * j]) / m_j
+            v[2 * j + 1] = v[2 * j + 1] + dt * ((applied[2 * j + 1] + 0.0)
                                                 - internal[2 * j + 1]) / m_j
     else:
         for j in range(last - first):
             m_j = m[j]
-            v[2 * j] = v[2 * j] + dt * (contact[2 * j] - internal[2 * j]) / m_j
-            v[2 * j + 1] = v[2 * j + 1] + dt * (contact[2 * j + 1] - internal[2 * j + 1]) / m_j
+            v[2 * j] = v[2 * j] + dt * (0.0 - internal[2 * j]) / m_j
+            v[2 * j + 1] = v[2 * j + 1] + dt * (0.0 - internal[2 * j + 1]) / m_j
+
+
+@njit(cache=True, inline="always")
+def _contact_velocity_update(first, last, dt, contact_nodes, contact_velocity_previous,
+                             contact_force, velocity, mass, applied_force, has_applied_force,
+                             internal_force):
+    """The velocity update of contact nodes ``first <= j < last`` (rows of the contact-node
+    tables), after :func:`_undamped_velocity_update` has updated them as if without contact:
+    ``v = v_{n-1/2} + dt (f_ext + f_contact - f_int) / m`` from their kept ``v_{n-1/2}``
+    (:func:`_keep_contact_previous`), the formula every node had when the contact forces were
+    a (n_node, 2) array. Kept in contact-node rows, the contact forces are 1 / 6 of that array
+    and written in sequence; in it, the contact step touched a cache line of it for each
+    contact node, scattered over the whole mesh."""
+    for j in range(first, last):
+        node = contact_nodes[j]
+        m = mass[node]
+        for d in range(2):
+            if has_applied_force:
+                force = applied_force[node, d] + contact_force[j, d] - internal_force[node, d]
+            else:
+                force = contact_force[j, d] - internal_force[node, d]
+            velocity[node, d] = contact_velocity_previous[j, d] + dt * force / m
 
 
 @njit(cache=True, inline="always")
@@ -429,12 +453,13 @@ def _keep_contact_previous(first, last, contact_nodes, velocity, contact_velocit
 
 
 @njit(cache=True, inline="always")
-def _clear_contact_forces(first, last, contact_nodes, contact_force):
-    """Zero the contact force (N/m) of contact nodes ``first <= i < last``: the only nodes a
-    contact acts on (slaves, ends of active segments, wall contacts)."""
+def _clear_contact_forces(first, last, contact_force):
+    """Zero the contact force (N/m) of contact nodes ``first <= i < last`` (rows of the
+    (n_contact, 2) table): the only nodes a contact acts on (slaves, ends of active segments,
+    wall contacts)."""
     for i in range(first, last):
-        contact_force[contact_nodes[i], 0] = 0.0
-        contact_force[contact_nodes[i], 1] = 0.0
+        contact_force[i, 0] = 0.0
+        contact_force[i, 1] = 0.0
 
 
 @njit(cache=True, inline="always")
@@ -461,27 +486,29 @@ def _contact_node_bookkeeping(first, last, contact_nodes, pair_start, pair_dissi
 
 
 @njit(cache=True)
-def _scatter_pair_forces(count, contact_nodes, pair_node, pair_segment, pair_xi, pair_state,
+def _scatter_pair_forces(count, contact_index, pair_node, pair_segment, pair_xi, pair_state,
                          pair_force, contact_force):
     """Add the force (N/m) of every active pair ``p < count`` to its slave node, and its
     reaction to the segment's end nodes, ``(1 - xi)`` and ``xi`` of it: serially, in pair
-    order (a node may be the slave of some pairs and the master of others)."""
+    order (a node may be the slave of some pairs and the master of others). ``contact_force``
+    is (n_contact, 2), in contact-node rows: the slave's is ``pair_node``, the segment ends'
+    ``contact_index`` of theirs (the ends of an active segment are contact nodes)."""
     for p in range(count):
         if pair_state[p] == 1:
-            node = contact_nodes[pair_node[p]]
-            a = pair_segment[p, 0]
-            b = pair_segment[p, 1]
+            row = pair_node[p]
+            a = contact_index[pair_segment[p, 0]]
+            b = contact_index[pair_segment[p, 1]]
             xi = pair_xi[p]
             for d in range(2):
                 f = pair_force[p, d]
-                contact_force[node, d] += f
+                contact_force[row, d] += f
                 contact_force[a, d] -= (1.0 - xi) * f
                 contact_force[b, d] -= xi * f
 
 
 @njit(cache=True, inline="always")
-def _add_wall_forces(first, last, contact_nodes, wall_node_state, wall_ft_old, wall_ft_new,
-                     wall_node_force, contact_force):
+def _add_wall_forces(first, last, wall_node_state, wall_ft_old, wall_ft_new, wall_node_force,
+                     contact_force):
     """Add the wall forces (N/m) of contact nodes ``first <= i < last`` to their contact force,
     in wall order, and make their new wall history the one the next step reads. Contact nodes
     are distinct, so this runs in parallel over node blocks."""
@@ -489,12 +516,11 @@ def _add_wall_forces(first, last, contact_nodes, wall_node_state, wall_ft_old, w
     for i in range(first, last):
         if wall_node_state[i] == WALL_IDLE:
             continue  # history and forces zero, old and new
-        node = contact_nodes[i]
         for w in range(n_walls):
             wall_ft_old[i, w, 0] = wall_ft_new[i, w, 0]
             wall_ft_old[i, w, 1] = wall_ft_new[i, w, 1]
             for d in range(2):
-                contact_force[node, d] += wall_node_force[i, w, d]
+                contact_force[i, d] += wall_node_force[i, w, d]
 
 
 @njit(cache=True)
@@ -517,9 +543,8 @@ def _wall_forces_on_nodes(contact_nodes, wall_node_state, wall_ft_old, wall_ft_n
     subtracted from ``wall_force`` (:func:`_wall_totals`, serial)."""
     n_contact = contact_nodes.shape[0]
     for b in prange((n_contact + BLOCK - 1) // BLOCK):
-        _add_wall_forces(b * BLOCK, min(b * BLOCK + BLOCK, n_contact), contact_nodes,
-                         wall_node_state, wall_ft_old, wall_ft_new, wall_node_force,
-                         contact_force)
+        _add_wall_forces(b * BLOCK, min(b * BLOCK + BLOCK, n_contact), wall_node_state,
+                         wall_ft_old, wall_ft_new, wall_node_force, contact_force)
     _wall_totals(wall_node_state, wall_node_force, wall_force)
 
 
@@ -609,7 +634,6 @@ def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild, first_is_n
     flat_velocity = velocity.reshape(-1)
     flat_velocity_previous = velocity_previous.reshape(-1)
     flat_applied_force = applied_force.reshape(-1)
-    flat_contact_force = contact_force.reshape(-1)
     flat_internal_force = internal_force.reshape(-1)
     element_corners = element_force.reshape(-1)
     cie_pair_forces = cie_pair_force.reshape(-1)
@@ -727,8 +751,8 @@ def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild, first_is_n
                              flat_node_cie_pair, element_corners, cie_pair_forces,
                              flat_internal_force)
         # 4. Contact forces. Every contact force acts on a contact node (slaves, the ends of
-        # active segments, wall contacts), so only those entries are cleared; the others stay
-        # zero (Simulation._refresh_contact_surfaces zeroes the nodes it takes off the list).
+        # active segments, wall contacts), so they are kept in contact-node rows, (n_contact, 2)
+        # (a node off the list has none: the velocity update takes it as 0.0).
         # Without a candidate pair or a wall (a mesh without contact) the kernels have nothing
         # to compute, and only the forces of an earlier step are cleared, if it had any.
         any_contact = pair_count[0] > 0 or n_walls > 0
@@ -737,7 +761,7 @@ def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild, first_is_n
         for b in prange(n_contact_blocks):
             first = b * BLOCK
             last = min(first + BLOCK, n_contact)
-            _clear_contact_forces(first, last, contact_nodes, contact_force)
+            _clear_contact_forces(first, last, contact_force)
             if not any_contact:
                 continue
             _segment_contacts(first, last, dt, position, velocity, mass, contact_nodes,
@@ -756,7 +780,7 @@ def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild, first_is_n
             _contact_node_bookkeeping(first, last, contact_nodes, pair_start, pair_dissipation,
                                       pair_ft_old, pair_ft_new, wall_node_state,
                                       wall_node_dissipation, node_contact_dissipation)
-        _scatter_pair_forces(max(pair_count[0], 0), contact_nodes, pair_node, pair_segment,
+        _scatter_pair_forces(max(pair_count[0], 0), contact_index, pair_node, pair_segment,
                              pair_xi, pair_state, pair_force, contact_force)
         for w in range(n_walls):
             wall_force_previous[w, 0] = wall_force[w, 0]
@@ -806,10 +830,13 @@ def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild, first_is_n
                 for d in range(2):
                     # (the applied loads are read only if there are any: 16 bytes per node;
                     # the same force, but for the sign of an exact zero)
+                    # (the contact force of a node off the contact list is zero)
+                    row = contact_index[i]
+                    contact = contact_force[row, d] if row >= 0 else 0.0
                     if has_applied_force:
-                        force = applied_force[i, d] + contact_force[i, d] - internal_force[i, d]
+                        force = applied_force[i, d] + contact - internal_force[i, d]
                     else:
-                        force = contact_force[i, d] - internal_force[i, d]
+                        force = contact - internal_force[i, d]
                     v_old = velocity[i, d]
                     if record:
                         velocity_previous[i, d] = v_old
@@ -840,14 +867,20 @@ def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild, first_is_n
                                            contact_nodes, velocity, contact_velocity_previous)
                 _undamped_velocity_update(first, last, dt, flat_velocity,
                                           flat_velocity_previous, mass, flat_applied_force,
-                                          has_applied_force, flat_contact_force,
-                                          flat_internal_force, record)
+                                          has_applied_force, flat_internal_force, record)
+                if any_contact:
+                    _contact_velocity_update(contact_block_start[b], contact_block_start[b + 1],
+                                             dt, contact_nodes, contact_velocity_previous,
+                                             contact_force, velocity, mass, applied_force,
+                                             has_applied_force, internal_force)
         for j in range(fixed_nodes.shape[0]):
             i = fixed_nodes[j]
             for d in range(2):
                 if fixed[i, d]:
                     velocity[i, d] = prescribed_velocity[i, d]
-                    force = applied_force[i, d] + contact_force[i, d] - internal_force[i, d]
+                    row = contact_index[i]
+                    contact = contact_force[row, d] if row >= 0 else 0.0
+                    force = applied_force[i, d] + contact - internal_force[i, d]
                     reaction = mass[i] * (velocity[i, d] - velocity_previous[i, d]) / dt - force
                     if k > 0 or first_is_new:
                         work_accumulator[1] += 0.5 * (reaction + reaction_previous[i, d]) \

@@ -498,7 +498,7 @@ def test_steps_without_pairs_or_walls_skip_the_contact_kernels_and_change_nothin
         top = rows["top"]
         sim.applied_force[top, 1] = -2.0e4 * edge_load(top, rows["upper_width"], h)
         sim.run(1500)
-        pressed = np.abs(sim._contact_force).max()
+        pressed = np.abs(sim.contact_force).max()
         assert pressed > 0
         sim.applied_force[:] = 0.0
         upper = np.unique(np.concatenate([top, rows["upper_bottom"]]))
@@ -508,7 +508,7 @@ def test_steps_without_pairs_or_walls_skip_the_contact_kernels_and_change_nothin
         runs.append(sim)
     free, walled = runs
     assert free._pair_count[0] == 0 and len(free.wall_point) == 0  # the skipping path ran
-    np.testing.assert_array_equal(free._contact_force, 0.0)
+    np.testing.assert_array_equal(free.contact_force, 0.0)
     np.testing.assert_array_equal(free.position, walled.position)
     np.testing.assert_array_equal(free.velocity, walled.velocity)
     e_free, e_walled = free.energy(), walled.energy()

@@ -57,7 +57,7 @@ def test_a_contact_that_ends_inside_a_call_leaves_no_force_behind():
         many_calls.run(100)
     assert one_call._pair_count[0] == 0  # parted beyond the Verlet margin
     assert np.abs(one_call._node_contact_dissipation).max() > 0  # they did touch
-    np.testing.assert_array_equal(one_call._contact_force, 0.0)
+    np.testing.assert_array_equal(one_call.contact_force, 0.0)
     np.testing.assert_array_equal(one_call.position, many_calls.position)
     np.testing.assert_array_equal(one_call.velocity, many_calls.velocity)
 
@@ -132,11 +132,11 @@ def test_ledger_and_contacts_read_the_same_across_a_contact_surface_refresh():
 def _assert_contact_forces_are_this_steps(sim):
     off_surface = sim.node_tributary <= 0
     assert off_surface.sum() > 0
-    np.testing.assert_array_equal(sim._contact_force[off_surface], 0.0)
+    np.testing.assert_array_equal(sim.contact_force[off_surface], 0.0)
     # pair forces act and react, walls take minus what they give: a stale entry breaks it
-    total = sim._contact_force.sum(axis=0)
+    total = sim.contact_force.sum(axis=0)
     walls = sim._wall_force.sum(axis=0) if len(sim._wall_force) else np.zeros(2)
-    scale = np.abs(sim._contact_force).max()
+    scale = np.abs(sim.contact_force).max()
     assert scale > 0
     np.testing.assert_allclose(total, -walls, rtol=0, atol=1e-9 * scale)
 
@@ -160,6 +160,15 @@ def test_contact_forces_act_on_contact_nodes_and_balance():
     crushed.run(20)  # on the platens, after the refresh of the contact surfaces
     assert crushed.cie_failed.any() and (crushed.contacts()["body_b"] < 0).sum() >= 2
     _assert_contact_forces_are_this_steps(crushed)
+    # The driver keeps the forces in contact-node rows: a refresh that adds contact nodes (the
+    # faces of more CIEs) renumbers the rows, and every node keeps its force.
+    before, nodes_before = crushed.contact_force, crushed._contact_nodes.copy()
+    crushed.seg_active[crushed.mesh.cie_edges[:40].ravel()] = 1
+    crushed._refresh_contact_surfaces()
+    assert len(crushed._contact_nodes) > len(nodes_before)
+    assert not np.array_equal(np.searchsorted(crushed._contact_nodes, nodes_before),
+                              np.arange(len(nodes_before)))  # rows did move
+    np.testing.assert_array_equal(crushed.contact_force, before)
 
 
 def _breakable_discs(n_discs: int):
