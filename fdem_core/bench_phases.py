@@ -144,7 +144,7 @@ def _contact_bookkeeping_phase(repeats, contact_nodes, contact_index, contact_fo
                                pair_count,
                                pair_node, pair_segment, pair_xi, pair_state, pair_force,
                                pair_dissipation, pair_ft_old, pair_ft_new,
-                               node_contact_dissipation, wall_node_state, wall_node_force,
+                               contact_dissipation, wall_node_state, wall_node_force,
                                wall_node_dissipation, wall_ft_old, wall_ft_new, wall_force):
     # What the driver's contact step does around the kernels (step 4 of _advance): clear the
     # contact nodes' forces, sum each node's dissipation and copy its pairs' new history (in
@@ -156,9 +156,9 @@ def _contact_bookkeeping_phase(repeats, contact_nodes, contact_index, contact_fo
             first = b * BLOCK
             last = min(first + BLOCK, n_contact)
             _clear_contact_forces(first, last, contact_force)
-            _contact_node_bookkeeping(first, last, contact_nodes, pair_start, pair_dissipation,
-                                      pair_ft_old, pair_ft_new, wall_node_state,
-                                      wall_node_dissipation, node_contact_dissipation)
+            _contact_node_bookkeeping(first, last, pair_start, pair_dissipation, pair_ft_old,
+                                      pair_ft_new, wall_node_state, wall_node_dissipation,
+                                      contact_dissipation)
         _scatter_pair_forces(pair_count, contact_index, pair_node, pair_segment, pair_xi,
                              pair_state, pair_force, contact_force)
         if wall_force.shape[0] > 0:
@@ -320,7 +320,7 @@ def phase_times(sim, repeats: int = 20) -> dict:
         sim._contact_force.copy(),
         sim._pair_start, max(int(sim._pair_count[0]), 0), sim._pair_node, sim._pair_segment,
         sim._pair_xi, sim._pair_state, sim._pair_force, sim._pair_dissipation,
-        sim._pair_ft_old.copy(), sim._pair_ft_new, sim._node_contact_dissipation.copy(),
+        sim._pair_ft_old.copy(), sim._pair_ft_new, sim._contact_dissipation.copy(),
         sim._wall_node_state, sim._wall_node_force, sim._wall_node_dissipation,
         sim._wall_ft_old.copy(), sim._wall_ft_new, np.zeros_like(sim._wall_force))
     out["contact_dashpot"] = _timed(
@@ -330,7 +330,7 @@ def phase_times(sim, repeats: int = 20) -> dict:
         sim._pair_dashpot_force, sim._pair_dissipation.copy(), sim.wall_normal,
         sim.wall_velocity, sim._wall_displacement_step, sim._wall_node_dashpot_force,
         sim._wall_node_dissipation.copy(), sim._wall_node_state,
-        sim._node_contact_dissipation.copy())
+        sim._contact_dissipation.copy())
     out["integration"] = _timed(_integration_phase, repeats, 0.0, sim.position.copy(),
                                 sim.velocity.copy(), sim.mass, sim._contact_nodes,
                                 sim._contact_block_start, sim._contact_velocity_previous.copy(),

@@ -710,7 +710,7 @@ def _dashpot_mid_step_works(first, last, dt, position, velocity, contact_velocit
                            pair_state,
                            pair_dashpot_force, pair_dissipation, wall_normal, wall_velocity,
                            wall_displacement_step, wall_node_dashpot_force,
-                           wall_node_dissipation, wall_node_state, node_contact_dissipation):
+                           wall_node_dissipation, wall_node_state, contact_dissipation):
     """Complete the dashpot dissipation of the contacts of contact nodes ``first`` to
     ``last - 1`` for this step (J/m).
 
@@ -724,7 +724,7 @@ def _dashpot_mid_step_works(first, last, dt, position, velocity, contact_velocit
     alone, a consolidation of 16 breakable grains overstated the dashpot dissipation by 30 J/m
     against 140 J/m of work. Writes ``pair_dissipation[:, 1]`` and ``wall_node_dissipation[i,
     :, 1]`` for the contact nodes ``first <= i < last`` and adds each node's sum to
-    ``node_contact_dissipation[contact_nodes[i], 1]``. Nodes whose ``wall_node_state`` is
+    ``contact_dissipation[i, 1]`` (its row of the (n_contact, 2) table). Nodes whose ``wall_node_state`` is
     ``WALL_IDLE`` have no wall dashpot forces to complete. A zero step (``dt = 0``,
     ``Simulation.evaluate``) does no work and changes nothing.
 
@@ -774,5 +774,5 @@ def _dashpot_mid_step_works(first, last, dt, position, velocity, contact_velocit
             wall_node_dissipation[i, w, 1] += work
             added += work
         if added != 0.0:  # (most contact nodes have no dashpot at work)
-            node_contact_dissipation[node, 1] += added
+            contact_dissipation[i, 1] += added
 

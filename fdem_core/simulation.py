@@ -332,7 +332,10 @@ class Simulation:
             np.arange(m - 1, -1, -1, dtype=np.int64), 4)
         self._edge_cie = np.full(4 * m, -1, dtype=np.int64)
         self._edge_cie[mesh.cie_edges.ravel()] = np.repeat(np.arange(c, dtype=np.int64), 2)
-        self._node_contact_dissipation = np.zeros((n, 2))
+        # Friction and dashpot energy (J/m) dissipated at each node, in the driver's
+        # contact-node rows (_contact_dissipation, made by the refresh) while the node is on
+        # the contact list; a node taken off it keeps its sum here.
+        self._off_list_contact_dissipation = np.zeros((n, 2))
         self._node_local_damping_energy = np.zeros(n)
         self._pairs_capacity = 0
         # Room in the contact pair arrays, grown when the driver reports overflow.
@@ -441,8 +444,14 @@ class Simulation:
         k = len(self._contact_nodes)
         # The contact force (N/m) of each contact node, in contact-node rows (no other node
         # gets any); a node that stays on the list keeps its force, one taken off loses it.
+        # The dissipation summed at each node moves to its new row, or off the list.
         old_force = getattr(self, "_contact_force", np.zeros((0, 2)))
         self._contact_force = np.zeros((k, 2))
+        old_dissipation = getattr(self, "_contact_dissipation", np.zeros((0, 2)))
+        off_list = self._off_list_contact_dissipation
+        off_list[old_nodes] = old_dissipation
+        self._contact_dissipation = off_list[self._contact_nodes]
+        off_list[self._contact_nodes] = 0.0
         if len(old_force):
             old_row = np.full(n, -1, dtype=np.int64)
             old_row[old_nodes] = np.arange(len(old_nodes))
@@ -900,7 +909,7 @@ class Simulation:
                 self._pair_start, self._pair_count,
                 self._pair_ft_old, self._pair_ft_new, self._pair_force, self._pair_xi,
                 self._pair_gap, self._pair_state, self._pair_energy, self._pair_dissipation,
-                self._pair_dashpot_force, self._build_position, self._node_contact_dissipation,
+                self._pair_dashpot_force, self._build_position, self._contact_dissipation,
                 self.wall_point, self.wall_normal, self.wall_velocity,
                 self._wall_displacement_step, self.wall_mode, self.wall_target_force,
                 self.wall_gain, self.wall_max_speed, self.wall_friction, self._wall_force,
@@ -1047,9 +1056,17 @@ class Simulation:
             out = {key: np.concatenate([out[key], extra[key]]) for key in out}
         return out
 
+    def _node_contact_dissipation(self) -> np.ndarray:
+        """Friction and dashpot energy (J/m) dissipated by the contacts of each node so far,
+        shape (n_nodes, 2): the contact-node rows, and what nodes taken off the list kept."""
+        dissipation = self._off_list_contact_dissipation.copy()
+        dissipation[self._contact_nodes] = self._contact_dissipation
+        return dissipation
+
     def _ledger_raw(self) -> dict:
         count = max(int(self._pair_count[0]), 0)
         st = self.cie_state
+        node_contact_dissipation = self._node_contact_dissipation()
         v_mid = 0.5 * (self.velocity + self.velocity_previous)
         kinetic = 0.5 * float(np.sum(self.mass[:, None] * v_mid * v_mid))
         contact = (float(np.sum(self._pair_energy[:count] * (self._pair_state[:count] == 1)))
@@ -1061,10 +1078,10 @@ class Simulation:
             "contact_energy": contact,
             "fracture_energy": float(st.cie_fracture_energy.sum()),
             "friction_energy": float(st.cie_friction_energy.sum()
-                                     + self._node_contact_dissipation[:, 0].sum()),
+                                     + node_contact_dissipation[:, 0].sum()),
             "damping_energy": float(self._element_damping_energy.sum()
                                     + self._cie_damping_energy.sum()
-                                    + self._node_contact_dissipation[:, 1].sum()
+                                    + node_contact_dissipation[:, 1].sum()
                                     + self._node_local_damping_energy.sum()),
             "kinetic_energy": kinetic,
         }

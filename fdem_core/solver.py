@@ -463,26 +463,27 @@ def _clear_contact_forces(first, last, contact_force):
 
 
 @njit(cache=True, inline="always")
-def _contact_node_bookkeeping(first, last, contact_nodes, pair_start, pair_dissipation,
-                              pair_ft_old, pair_ft_new, wall_node_state, wall_node_dissipation,
-                              node_contact_dissipation):
+def _contact_node_bookkeeping(first, last, pair_start, pair_dissipation, pair_ft_old,
+                              pair_ft_new, wall_node_state, wall_node_dissipation,
+                              contact_dissipation):
     """After the contact kernels, for contact nodes ``first <= i < last``: add this step's
-    dissipation of their pairs and walls to ``node_contact_dissipation`` (J/m), and make their
+    dissipation of their pairs and walls to their rows of ``contact_dissipation`` (n_contact,
+    2) (J/m; kept in node rows, each node's was a cache line scattered over the mesh), and
+    make their
     pairs' new history the one the next step reads (each pair is one node's, so this runs in
     parallel over node blocks once the kernels are done with it)."""
     n_walls = wall_node_dissipation.shape[1]
     for i in range(first, last):
-        node = contact_nodes[i]
         for p in range(pair_start[i], pair_start[i + 1]):
-            node_contact_dissipation[node, 0] += pair_dissipation[p, 0]
-            node_contact_dissipation[node, 1] += pair_dissipation[p, 1]
+            contact_dissipation[i, 0] += pair_dissipation[p, 0]
+            contact_dissipation[i, 1] += pair_dissipation[p, 1]
             for col in range(pair_ft_old.shape[1]):
                 pair_ft_old[p, col] = pair_ft_new[p, col]
         if wall_node_state[i] == WALL_IDLE:
             continue  # its wall results are all zero (most nodes)
         for w in range(n_walls):
-            node_contact_dissipation[node, 0] += wall_node_dissipation[i, w, 0]
-            node_contact_dissipation[node, 1] += wall_node_dissipation[i, w, 1]
+            contact_dissipation[i, 0] += wall_node_dissipation[i, w, 0]
+            contact_dissipation[i, 1] += wall_node_dissipation[i, w, 1]
 
 
 @njit(cache=True)
@@ -553,7 +554,7 @@ def _dashpot_works(dt, position, velocity, contact_velocity_previous, contact_in
                    contact_nodes, pair_start, pair_segment, pair_xi, pair_state,
                    pair_dashpot_force, pair_dissipation,
                    wall_normal, wall_velocity, wall_displacement_step, wall_node_dashpot_force,
-                   wall_node_dissipation, wall_node_state, node_contact_dissipation):
+                   wall_node_dissipation, wall_node_state, contact_dissipation):
     """The dashpot works of every contact over the second half-step
     (:func:`fdem_core.contact._dashpot_mid_step_works`), in parallel over blocks of contact
     nodes, once the new velocities are known."""
@@ -567,7 +568,7 @@ def _dashpot_works(dt, position, velocity, contact_velocity_previous, contact_in
                                 pair_dashpot_force, pair_dissipation, wall_normal,
                                 wall_velocity, wall_displacement_step, wall_node_dashpot_force,
                                 wall_node_dissipation, wall_node_state,
-                                node_contact_dissipation)
+                                contact_dissipation)
 
 
 @njit(parallel=True, cache=True)
@@ -600,7 +601,7 @@ def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild, first_is_n
              pair_node, pair_seg, pair_segment, pair_seg_size, pair_start, pair_count,
              pair_ft_old, pair_ft_new,
              pair_force, pair_xi, pair_gap, pair_state, pair_energy, pair_dissipation,
-             pair_dashpot_force, build_position, node_contact_dissipation,
+             pair_dashpot_force, build_position, contact_dissipation,
              wall_point, wall_normal, wall_velocity, wall_displacement_step, wall_mode,
              wall_target_force, wall_gain, wall_max_speed, wall_friction,
              wall_force, wall_force_previous, wall_ft_old, wall_ft_new, wall_node_force,
@@ -777,9 +778,9 @@ def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild, first_is_n
                            wall_friction, normal_penalty, tangential_penalty, contact_damping,
                            wall_ft_old, wall_ft_new, wall_node_force, wall_node_energy,
                            wall_node_dissipation, wall_node_dashpot_force, wall_node_state)
-            _contact_node_bookkeeping(first, last, contact_nodes, pair_start, pair_dissipation,
-                                      pair_ft_old, pair_ft_new, wall_node_state,
-                                      wall_node_dissipation, node_contact_dissipation)
+            _contact_node_bookkeeping(first, last, pair_start, pair_dissipation, pair_ft_old,
+                                      pair_ft_new, wall_node_state, wall_node_dissipation,
+                                      contact_dissipation)
         _scatter_pair_forces(max(pair_count[0], 0), contact_index, pair_node, pair_segment,
                              pair_xi, pair_state, pair_force, contact_force)
         for w in range(n_walls):
@@ -913,7 +914,7 @@ def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild, first_is_n
                            pair_segment, pair_xi, pair_state, pair_dashpot_force,
                            pair_dissipation, wall_normal, wall_velocity, wall_displacement_step,
                            wall_node_dashpot_force, wall_node_dissipation, wall_node_state,
-                           node_contact_dissipation)
+                           contact_dissipation)
         # Health and topology.
         finite = True
         for w in range(n_walls):

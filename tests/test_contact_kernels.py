@@ -478,7 +478,7 @@ def test_dashpot_work_is_completed_at_the_mean_velocity():
     wall_before, wall_after = np.array([[0.0, 0.02]]), np.array([[0.0, -0.03]])
     dissipation = np.full((1, 2), 0.25)
     wall_dissipation = np.full((3, 1, 2), 0.5)  # one row per contact node
-    node_dissipation = np.full((3, 2), 0.125)
+    node_dissipation = np.full((3, 2), 0.125)  # contact-node rows
     # contact nodes: the slave (worked on here), then the segment's ends; v[n-1/2] of each in
     # contact-node order, and each node's row
     contact_nodes = np.array([2, 0, 1], dtype=np.int64)
@@ -490,7 +490,7 @@ def test_dashpot_work_is_completed_at_the_mean_velocity():
         wall_normal, wall_after, wall_before * DT, np.array([[2 * force], [0.0], [0.0]]),
         wall_dissipation,
         np.array([WALL_HOLDS, WALL_IDLE, WALL_IDLE], dtype=np.int8), node_dissipation)
-    added = node_dissipation[2, 1] - 0.125
+    added = node_dissipation[0, 1] - 0.125  # the slave's row
 
     def rate(v):
         return (v[2] - ((1 - xi) * v[0] + xi * v[1])) @ normal
@@ -503,8 +503,8 @@ def test_dashpot_work_is_completed_at_the_mean_velocity():
     assert added == pytest.approx(pair_part + wall_part, rel=1e-12)
     assert dissipation[0, 0] == 0.25 and wall_dissipation[0, 0, 0] == 0.5  # friction untouched
     # only the slave node's damping column is added to
-    assert node_dissipation[2, 0] == 0.125
-    np.testing.assert_array_equal(node_dissipation[:2], 0.125)
+    assert node_dissipation[0, 0] == 0.125
+    np.testing.assert_array_equal(node_dissipation[1:], 0.125)
 
 
 

@@ -56,7 +56,7 @@ def test_a_contact_that_ends_inside_a_call_leaves_no_force_behind():
     for _ in range(40):
         many_calls.run(100)
     assert one_call._pair_count[0] == 0  # parted beyond the Verlet margin
-    assert np.abs(one_call._node_contact_dissipation).max() > 0  # they did touch
+    assert np.abs(one_call._node_contact_dissipation()).max() > 0  # they did touch
     np.testing.assert_array_equal(one_call.contact_force, 0.0)
     np.testing.assert_array_equal(one_call.position, many_calls.position)
     np.testing.assert_array_equal(one_call.velocity, many_calls.velocity)
@@ -169,6 +169,13 @@ def test_contact_forces_act_on_contact_nodes_and_balance():
     assert not np.array_equal(np.searchsorted(crushed._contact_nodes, nodes_before),
                               np.arange(len(nodes_before)))  # rows did move
     np.testing.assert_array_equal(crushed.contact_force, before)
+    # So are the dissipations summed per node; a node taken off the list keeps its sum.
+    dissipated = crushed._node_contact_dissipation()
+    assert (dissipated[:, 0] > 0).any() and (dissipated[:, 1] > 0).any()
+    crushed.seg_active[:] = 0
+    crushed._refresh_contact_surfaces()
+    assert len(crushed._contact_nodes) == 0
+    np.testing.assert_array_equal(crushed._node_contact_dissipation(), dissipated)
 
 
 def _breakable_discs(n_discs: int):
