@@ -47,7 +47,7 @@ from .cohesive import _cie_forces
 from .contact import _build_candidates, _segment_contacts, _wall_contacts
 from .solver import (BLOCK, _clear_contact_forces, _contact_node_bookkeeping,
                      _contact_velocity_update, _dashpot_works, _gathered_forces,
-                     _keep_contact_previous, _scatter_pair_forces, _undamped_velocity_update,
+                     _scatter_pair_forces, _undamped_velocity_update,
                      _wall_forces_on_nodes)
 
 __all__ = ["phase_times"]
@@ -110,7 +110,8 @@ def _element_loop_phase(repeats, with_cie, with_gather, step, position, velocity
 
 
 @njit(parallel=True, cache=True)
-def _narrow_phase(repeats, dt, position, velocity, mass, contact_nodes, contact_tributary,
+def _narrow_phase(repeats, dt, position, velocity, mass, contact_nodes, contact_position,
+                  contact_velocity, contact_mass, contact_tributary,
                   contact_size, node_seg_ptr, node_seg_ends, pair_start, pair_seg, pair_segment,
                   pair_seg_size, element_nodes, seg_fan_ptr, seg_fan, normal_penalty,
                   tangential_penalty, friction, contact_damping, pair_ft_old, pair_ft_new,
@@ -124,8 +125,9 @@ def _narrow_phase(repeats, dt, position, velocity, mass, contact_nodes, contact_
         for b in prange((n_contact + BLOCK - 1) // BLOCK):
             first = b * BLOCK
             last = min(first + BLOCK, n_contact)
-            _segment_contacts(first, last, dt, position, velocity, mass, contact_nodes,
-                              contact_tributary, contact_size, node_seg_ptr, node_seg_ends,
+            _segment_contacts(first, last, dt, position, contact_position, contact_velocity,
+                              contact_mass, contact_tributary, contact_size, node_seg_ptr,
+                              node_seg_ends,
                               pair_start, pair_seg, pair_segment, pair_seg_size, element_nodes,
                               seg_fan_ptr, seg_fan, normal_penalty, tangential_penalty, friction,
                               contact_damping, pair_ft_old, pair_ft_new, pair_force, pair_xi,
@@ -140,8 +142,7 @@ def _narrow_phase(repeats, dt, position, velocity, mass, contact_nodes, contact_
 
 
 @njit(parallel=True, cache=True)
-def _contact_bookkeeping_phase(repeats, contact_nodes, contact_index, contact_force, pair_start,
-                               pair_count,
+def _contact_bookkeeping_phase(repeats, contact_nodes, contact_force, pair_start, pair_count,
                                pair_node, pair_segment, pair_xi, pair_state, pair_force,
                                pair_dissipation, pair_ft_old, pair_ft_new,
                                contact_dissipation, wall_node_state, wall_node_force,
@@ -159,8 +160,8 @@ def _contact_bookkeeping_phase(repeats, contact_nodes, contact_index, contact_fo
             _contact_node_bookkeeping(first, last, pair_start, pair_dissipation, pair_ft_old,
                                       pair_ft_new, wall_node_state, wall_node_dissipation,
                                       contact_dissipation)
-        _scatter_pair_forces(pair_count, contact_index, pair_node, pair_segment, pair_xi,
-                             pair_state, pair_force, contact_force)
+        _scatter_pair_forces(pair_count, pair_node, pair_segment, pair_xi, pair_state,
+                             pair_force, contact_force)
         if wall_force.shape[0] > 0:
             _wall_forces_on_nodes(contact_nodes, wall_node_state, wall_ft_old, wall_ft_new,
                                   wall_node_force, contact_force, wall_force)
@@ -175,27 +176,33 @@ def _dashpot_phase(repeats, *args):
 
 @njit(parallel=True, cache=True)
 def _integration_phase(repeats, dt, position, velocity, mass, contact_nodes, contact_block_start,
-                       contact_velocity_previous, contact_force, internal_force):
-    # The driver's two node loops (move, velocity update without local damping: every node as
-    # if without contact, then the contact nodes, from their kept previous velocities), on
-    # scratch copies, as in a step with contact that does not record.
+                       contact_position, contact_velocity_previous, contact_mass, contact_force,
+                       internal_force):
+    # The driver's two node loops (move, with the copy of the contact nodes' position and
+    # velocity; velocity update without local damping: every node as if without contact, then
+    # the contact nodes, from their copied velocities), on scratch copies, as in a step with
+    # contact that does not record (the Verlet check is left out).
     n_nodes = position.shape[0]
     flat_velocity = velocity.reshape(-1)
     flat_internal_force = internal_force.reshape(-1)
     for _ in range(repeats):
-        for i in prange(n_nodes):
-            position[i, 0] += dt * velocity[i, 0]
-            position[i, 1] += dt * velocity[i, 1]
+        for b in prange((n_nodes + BLOCK - 1) // BLOCK):
+            for i in range(b * BLOCK, min(b * BLOCK + BLOCK, n_nodes)):
+                position[i, 0] += dt * velocity[i, 0]
+                position[i, 1] += dt * velocity[i, 1]
+            for j in range(contact_block_start[b], contact_block_start[b + 1]):
+                node = contact_nodes[j]
+                for d in range(2):
+                    contact_position[j, d] = position[node, d]
+                    contact_velocity_previous[j, d] = velocity[node, d]
         for b in prange((n_nodes + BLOCK - 1) // BLOCK):
             first = b * BLOCK
             last = min(first + BLOCK, n_nodes)
-            _keep_contact_previous(contact_block_start[b], contact_block_start[b + 1],
-                                   contact_nodes, velocity, contact_velocity_previous)
             _undamped_velocity_update(first, last, dt, flat_velocity, flat_velocity, mass,
                                       flat_velocity, False, flat_internal_force, False)
             _contact_velocity_update(contact_block_start[b], contact_block_start[b + 1], dt,
                                      contact_nodes, contact_velocity_previous, contact_force,
-                                     velocity, mass, velocity, False, internal_force)
+                                     velocity, contact_mass, velocity, False, internal_force)
 
 
 #: Shortest timed interval (s). The CPU time of a thread other than the caller is brought up
@@ -292,8 +299,9 @@ def phase_times(sim, repeats: int = 20) -> dict:
     capacity = sim._pair_node.shape[0]
     out["contact_narrow"] = _timed(
         _narrow_phase, repeats, sim.dt, sim.position, sim.velocity, sim.mass,
-        sim._contact_nodes, sim._contact_tributary, sim._contact_size, sim._node_seg_ptr,
-        sim._node_seg_ends, sim._pair_start, sim._pair_seg, sim._pair_segment,
+        sim._contact_nodes, sim.position[sim._contact_nodes], sim.velocity[sim._contact_nodes],
+        sim._contact_mass, sim._contact_tributary, sim._contact_size, sim._node_seg_ptr,
+        sim._node_seg_end_rows, sim._pair_start, sim._pair_seg, sim._pair_segment,
         sim._pair_seg_size, sim.mesh.element_nodes, sim._seg_fan_ptr, sim._seg_fan,
         sim.contact.normal_penalty_factor * E,
         sim.contact.tangential_penalty_factor * E,
@@ -316,8 +324,7 @@ def phase_times(sim, repeats: int = 20) -> dict:
     out["pairs"] = int(_build_candidates(*args))
     out["contact_broad"] = _timed(_broad_phase, repeats, *args)
     out["contact_bookkeeping"] = _timed(
-        _contact_bookkeeping_phase, repeats, sim._contact_nodes, sim._contact_index,
-        sim._contact_force.copy(),
+        _contact_bookkeeping_phase, repeats, sim._contact_nodes, sim._contact_force.copy(),
         sim._pair_start, max(int(sim._pair_count[0]), 0), sim._pair_node, sim._pair_segment,
         sim._pair_xi, sim._pair_state, sim._pair_force, sim._pair_dissipation,
         sim._pair_ft_old.copy(), sim._pair_ft_new, sim._contact_dissipation.copy(),
@@ -325,7 +332,7 @@ def phase_times(sim, repeats: int = 20) -> dict:
         sim._wall_ft_old.copy(), sim._wall_ft_new, np.zeros_like(sim._wall_force))
     out["contact_dashpot"] = _timed(
         _dashpot_phase, repeats, sim.dt, sim.position, sim.velocity,
-        sim._contact_velocity_previous, sim._contact_index, sim._contact_nodes, sim._pair_start,
+        sim._contact_velocity_previous, sim._contact_nodes, sim._pair_start,
         sim._pair_segment, sim._pair_xi, sim._pair_state,
         sim._pair_dashpot_force, sim._pair_dissipation.copy(), sim.wall_normal,
         sim.wall_velocity, sim._wall_displacement_step, sim._wall_node_dashpot_force,
@@ -333,6 +340,7 @@ def phase_times(sim, repeats: int = 20) -> dict:
         sim._contact_dissipation.copy())
     out["integration"] = _timed(_integration_phase, repeats, 0.0, sim.position.copy(),
                                 sim.velocity.copy(), sim.mass, sim._contact_nodes,
-                                sim._contact_block_start, sim._contact_velocity_previous.copy(),
+                                sim._contact_block_start, sim._contact_position.copy(),
+                                sim._contact_velocity_previous.copy(), sim._contact_mass,
                                 sim._contact_force, sim._internal_force)
     return out

@@ -229,12 +229,12 @@ def segment_tributary_lengths(reference_position, seg_nodes, seg_active, n_nodes
 
 
 # Columns of a pair's segment data (``pair_segment``, see _fill_pair_segments).
-PAIR_SEGMENT_COLUMNS = 4
+PAIR_SEGMENT_COLUMNS = 6
 
 
 @njit(cache=True)
-def _fill_pair_segments(count, pair_node, pair_seg, contact_body, seg_nodes, seg_element,
-                        seg_body, seg_size, pair_segment, pair_seg_size):
+def _fill_pair_segments(count, pair_node, pair_seg, contact_body, contact_index, seg_nodes,
+                        seg_element, seg_body, seg_size, pair_segment, pair_seg_size):
     """Copy what the contact kernels read of each pair's segment into per-pair rows.
 
     The kernels run through the pairs in order, so rows indexed by the pair are read as one
@@ -249,10 +249,13 @@ def _fill_pair_segments(count, pair_node, pair_seg, contact_body, seg_nodes, seg
         Contact-node index and segment of each pair.
     contact_body : (n_contact,) int64
         Body of each contact node.
-    pair_segment : (capacity, 4) int64
-        Output: the segment's end nodes ``a, b``, its element and the selection group of the
+    contact_index : (n_node,) int64
+        Each node's contact-node row (-1: none; the ends of a candidate segment are contact
+        nodes).
+    pair_segment : (capacity, 6) int64
+        Output: the segment's end nodes ``a, b``, its element, the selection group of the
         pair (:func:`_master_group`: the master body, or ``-1 - element`` for a master in the
-        slave's own body).
+        slave's own body), and the contact-node rows of ``a`` and ``b``.
     pair_seg_size : (capacity,) float64
         Output: the segment's element size (m).
     """
@@ -262,6 +265,8 @@ def _fill_pair_segments(count, pair_node, pair_seg, contact_body, seg_nodes, seg
         pair_segment[p, 1] = seg_nodes[s, 1]
         pair_segment[p, 2] = seg_element[s]
         pair_segment[p, 3] = _master_group(s, contact_body[pair_node[p]], seg_body, seg_element)
+        pair_segment[p, 4] = contact_index[seg_nodes[s, 0]]
+        pair_segment[p, 5] = contact_index[seg_nodes[s, 1]]
         pair_seg_size[p] = seg_size[s]
 
 
@@ -316,19 +321,20 @@ def _master_group(s, slave_body, seg_body, seg_element):
 
 
 @njit(cache=True)
-def _facing(p, position, pair_segment, normal_x, normal_y):
-    """Cosine between the outward normal of pair ``p``'s segment and the slave's normal."""
-    a = pair_segment[p, 0]
-    b = pair_segment[p, 1]
-    ex = position[b, 0] - position[a, 0]
-    ey = position[b, 1] - position[a, 1]
+def _facing(p, contact_position, pair_segment, normal_x, normal_y):
+    """Cosine between the outward normal of pair ``p``'s segment and the slave's normal
+    (``contact_position``: the contact nodes', in their rows)."""
+    a = pair_segment[p, 4]
+    b = pair_segment[p, 5]
+    ex = contact_position[b, 0] - contact_position[a, 0]
+    ey = contact_position[b, 1] - contact_position[a, 1]
     length = np.sqrt(ex * ex + ey * ey)
     return (ey * normal_x - ex * normal_y) / length
 
 
 @njit(cache=True)
-def _contact_face(start, stop, group, held_depth, dt, position, velocity, node, normal_x,
-                  normal_y, pair_segment, pair_seg_size, pair_gap, pair_xi, pair_state):
+def _contact_face(start, stop, group, held_depth, dt, contact_position, contact_velocity, row,
+                  normal_x, normal_y, pair_segment, pair_seg_size, pair_gap, pair_xi, pair_state):
     """Candidate pair (in ``[start, stop)``, of selection ``group``) that carries the contact.
 
     Of the faces the node is inside, the one facing the node's own outward normal most squarely
@@ -340,7 +346,8 @@ def _contact_face(start, stop, group, held_depth, dt, position, velocity, node, 
     deeper face (beside a convex corner of the master, a node can be behind the line of a face
     it never crossed) would jump the penetration, and create the energy ``kn g^2 / 2`` from
     nothing. If no face qualifies (a node found deep inside, e.g. where a face just became a
-    contact surface), facing alone decides. Returns -1 if the node is inside no face.
+    contact surface), facing alone decides. Returns -1 if the node is inside no face. Positions and
+    velocities are the contact nodes', in their rows (the slave's is ``row``).
     """
     allowed = -1
     allowed_facing = 2.0
@@ -351,19 +358,21 @@ def _contact_face(start, stop, group, held_depth, dt, position, velocity, node, 
             continue
         if pair_segment[q, 3] != group:
             continue
-        facing = _facing(q, position, pair_segment, normal_x, normal_y)
+        facing = _facing(q, contact_position, pair_segment, normal_x, normal_y)
         if (any_face < 0 or facing < any_facing - 1e-9
                 or (facing <= any_facing + 1e-9 and pair_gap[q] > pair_gap[any_face])):
             any_face = q
             any_facing = facing
-        a = pair_segment[q, 0]
-        b = pair_segment[q, 1]
+        a = pair_segment[q, 4]
+        b = pair_segment[q, 5]
         xi = pair_xi[q]
-        ex = position[b, 0] - position[a, 0]
-        ey = position[b, 1] - position[a, 1]
+        ex = contact_position[b, 0] - contact_position[a, 0]
+        ey = contact_position[b, 1] - contact_position[a, 1]
         length = np.sqrt(ex * ex + ey * ey)
-        vrx = velocity[node, 0] - ((1.0 - xi) * velocity[a, 0] + xi * velocity[b, 0])
-        vry = velocity[node, 1] - ((1.0 - xi) * velocity[a, 1] + xi * velocity[b, 1])
+        vrx = contact_velocity[row, 0] - ((1.0 - xi) * contact_velocity[a, 0]
+                                          + xi * contact_velocity[b, 0])
+        vry = contact_velocity[row, 1] - ((1.0 - xi) * contact_velocity[a, 1]
+                                          + xi * contact_velocity[b, 1])
         slack = dt * abs(vrx * ey - vry * ex) / length + _DEPTH_SLACK * pair_seg_size[q]
         if -pair_gap[q] > held_depth + slack:
             continue
@@ -377,10 +386,11 @@ def _contact_face(start, stop, group, held_depth, dt, position, velocity, node, 
 
 
 @njit(cache=True)
-def _node_normal(i, position, node_seg_ptr, node_seg_ends):
+def _node_normal(i, contact_position, node_seg_ptr, node_seg_ends):
     """Outward normal of contact node ``i``: sum of its active segments' outward normals.
 
-    ``node_seg_ends[node_seg_ptr[i]:node_seg_ptr[i + 1]]``: the end nodes of those segments.
+    ``node_seg_ends[node_seg_ptr[i]:node_seg_ptr[i + 1]]``: the end nodes of those segments, as
+    contact-node rows of ``contact_position``.
     """
     sx = 0.0
     sy = 0.0
@@ -388,8 +398,8 @@ def _node_normal(i, position, node_seg_ptr, node_seg_ends):
         a = node_seg_ends[q, 0]
         b = node_seg_ends[q, 1]
         # (ey, -ex) is the outward normal times the length: longer faces weigh more
-        sx += position[b, 1] - position[a, 1]
-        sy -= position[b, 0] - position[a, 0]
+        sx += contact_position[b, 1] - contact_position[a, 1]
+        sy -= contact_position[b, 0] - contact_position[a, 0]
     norm = np.sqrt(sx * sx + sy * sy)
     if norm == 0.0:
         return 0.0, 0.0
@@ -397,8 +407,9 @@ def _node_normal(i, position, node_seg_ptr, node_seg_ends):
 
 
 @njit(cache=True)
-def _segment_contacts(first, last, dt, position, velocity, mass, contact_nodes,
-                      contact_tributary, contact_size, node_seg_ptr, node_seg_ends, pair_start,
+def _segment_contacts(first, last, dt, position, contact_position, contact_velocity,
+                      contact_mass, contact_tributary, contact_size, node_seg_ptr, node_seg_ends,
+                      pair_start,
                       pair_seg, pair_segment, pair_seg_size, element_nodes, seg_fan_ptr, seg_fan,
                       normal_penalty, tangential_penalty, friction, damping_ratio,
                       pair_ft_old, pair_ft_new, pair_force, pair_xi, pair_gap, pair_state,
@@ -422,10 +433,14 @@ def _segment_contacts(first, last, dt, position, velocity, mass, contact_nodes,
     (fragments) the selection is per master element, by :func:`_contact_face`.
     ``seg_fan_ptr``, ``seg_fan``: CSR map segment -> the other elements of its body at its end
     nodes (:func:`fdem_core.simulation._segment_fans`). What the kernel reads of a node or a
-    segment comes in rows of the contact node (``contact_tributary``, ``contact_size``: the
-    node's tributary length and element size, m; ``node_seg_ends``) and of the pair
-    (``pair_segment``, ``pair_seg_size``, :func:`_fill_pair_segments`), which it reads in
-    order: looked up by node or segment id, each costs a cache miss.
+    segment comes in rows of the contact node (``contact_position``, ``contact_velocity``,
+    ``contact_mass``: its x_n, v_{n-1/2} and mass, copied by the driver's move;
+    ``contact_tributary``, ``contact_size``: its tributary length and element size, m;
+    ``node_seg_ends``, as rows) and of the pair (``pair_segment``, with the rows of the
+    segment's ends, and ``pair_seg_size``, :func:`_fill_pair_segments`), which it reads in
+    order: looked up by node or segment id, each costs a cache miss (the contact nodes lie all
+    over the node arrays; at 1e5 quads, a miss to main memory). Only the inside tests read
+    ``position`` (n_node, 2), at the master element's nodes.
 
     A contact found deeper than its depth so far plus what one step's motion covers (a node that
     went in where no face was a contact surface yet, e.g. beside a failed CIE whose faces open to
@@ -439,17 +454,16 @@ def _segment_contacts(first, last, dt, position, velocity, mass, contact_nodes,
     # (a cache miss each in a large model), overlap across pairs in this short loop; in the
     # long per-node loop below they held up every later operation of the node.
     for i in range(first, last):
-        node = contact_nodes[i]
         for p in range(pair_start[i], pair_start[i + 1]):
-            a = pair_segment[p, 0]
-            b = pair_segment[p, 1]
-            ex = position[b, 0] - position[a, 0]
-            ey = position[b, 1] - position[a, 1]
+            a = pair_segment[p, 4]
+            b = pair_segment[p, 5]
+            ex = contact_position[b, 0] - contact_position[a, 0]
+            ey = contact_position[b, 1] - contact_position[a, 1]
             length = np.sqrt(ex * ex + ey * ey)
             tx = ex / length
             ty = ey / length
-            rx = position[node, 0] - position[a, 0]
-            ry = position[node, 1] - position[a, 1]
+            rx = contact_position[i, 0] - contact_position[a, 0]
+            ry = contact_position[i, 1] - contact_position[a, 1]
             pair_xi[p] = (rx * tx + ry * ty) / length
             pair_gap[p] = rx * ty - ry * tx  # normal (ty, -tx): outward of the master element
     for i in range(first, last):
@@ -457,9 +471,8 @@ def _segment_contacts(first, last, dt, position, velocity, mass, contact_nodes,
         stop = pair_start[i + 1]
         if start == stop:
             continue  # no candidate segment: nothing to write (most contact nodes, most steps)
-        node = contact_nodes[i]
-        xs = position[node, 0]
-        ys = position[node, 1]
+        xs = contact_position[i, 0]
+        ys = contact_position[i, 1]
         # Pass 1: which candidates the node penetrates.
         any_penetrating = False
         any_history = False
@@ -507,7 +520,7 @@ def _segment_contacts(first, last, dt, position, velocity, mass, contact_nodes,
         normal_x = 0.0
         normal_y = 0.0
         if any_penetrating:
-            normal_x, normal_y = _node_normal(i, position, node_seg_ptr, node_seg_ends)
+            normal_x, normal_y = _node_normal(i, contact_position, node_seg_ptr, node_seg_ends)
         for p in range(start, stop):
             group = pair_segment[p, 3]
             # Is p the representative of its group (first in order)?
@@ -531,9 +544,9 @@ def _segment_contacts(first, last, dt, position, velocity, mass, contact_nodes,
                 if pair_ft_old[q, 1] > 0.0:
                     held_depth = max(0.0, -pair_gap[q])
                     held_offset = pair_ft_old[q, 2]
-            chosen = _contact_face(p, stop, group, held_depth, dt, position, velocity, node,
-                                   normal_x, normal_y, pair_segment, pair_seg_size, pair_gap,
-                                   pair_xi, pair_state)
+            chosen = _contact_face(p, stop, group, held_depth, dt, contact_position,
+                                   contact_velocity, i, normal_x, normal_y, pair_segment,
+                                   pair_seg_size, pair_gap, pair_xi, pair_state)
             for q in range(p, stop):
                 if pair_segment[q, 3] == group and q != chosen:
                     pair_state[q] = 0
@@ -547,25 +560,27 @@ def _segment_contacts(first, last, dt, position, velocity, mass, contact_nodes,
                 if ft_history != 0.0:
                     pair_dissipation[p, 0] += 0.5 * ft_history * ft_history / kt
                 continue
-            a = pair_segment[chosen, 0]
-            b = pair_segment[chosen, 1]
+            a = pair_segment[chosen, 4]
+            b = pair_segment[chosen, 5]
             xi = pair_xi[chosen]
-            ex = position[b, 0] - position[a, 0]
-            ey = position[b, 1] - position[a, 1]
+            ex = contact_position[b, 0] - contact_position[a, 0]
+            ey = contact_position[b, 1] - contact_position[a, 1]
             seg_len = np.sqrt(ex * ex + ey * ey)
             tx = ex / seg_len
             ty = ey / seg_len
             nx = ty
             ny = -tx
-            vrx = velocity[node, 0] - ((1.0 - xi) * velocity[a, 0] + xi * velocity[b, 0])
-            vry = velocity[node, 1] - ((1.0 - xi) * velocity[a, 1] + xi * velocity[b, 1])
+            vrx = contact_velocity[i, 0] - ((1.0 - xi) * contact_velocity[a, 0]
+                                            + xi * contact_velocity[b, 0])
+            vry = contact_velocity[i, 1] - ((1.0 - xi) * contact_velocity[a, 1]
+                                            + xi * contact_velocity[b, 1])
             gap_rate = vrx * nx + vry * ny
             slide_rate = vrx * tx + vry * ty
             # (xi may lie a little outside [0, 1], see pass 1: the forces use it as it is, the
             # exact derivative of the gap; the dashpot's mass the share of the nearer end)
             xi_mass = min(1.0, max(0.0, xi))
-            master_mass = (1.0 - xi_mass) * mass[a] + xi_mass * mass[b]
-            effective_mass = mass[node] * master_mass / (mass[node] + master_mass)
+            master_mass = (1.0 - xi_mass) * contact_mass[a] + xi_mass * contact_mass[b]
+            effective_mass = contact_mass[i] * master_mass / (contact_mass[i] + master_mass)
             # Penetration the penalty acts on: the depth beyond the offset (see the docstring). It
             # may grow by what one step's motion covers (+ the face-switch slack); a deeper start
             # moves the offset so that the contact goes on from the depth it had.
@@ -706,8 +721,7 @@ def _wall_contacts(first, last, dt, position, velocity, mass, contact_nodes, con
 
 @njit(cache=True)
 def _dashpot_mid_step_works(first, last, dt, position, velocity, contact_velocity_previous,
-                           contact_index, contact_nodes, pair_start, pair_segment, pair_xi,
-                           pair_state,
+                           contact_nodes, pair_start, pair_segment, pair_xi, pair_state,
                            pair_dashpot_force, pair_dissipation, wall_normal, wall_velocity,
                            wall_displacement_step, wall_node_dashpot_force,
                            wall_node_dissipation, wall_node_state, contact_dissipation):
@@ -724,13 +738,13 @@ def _dashpot_mid_step_works(first, last, dt, position, velocity, contact_velocit
     alone, a consolidation of 16 breakable grains overstated the dashpot dissipation by 30 J/m
     against 140 J/m of work. Writes ``pair_dissipation[:, 1]`` and ``wall_node_dissipation[i,
     :, 1]`` for the contact nodes ``first <= i < last`` and adds each node's sum to
-    ``contact_dissipation[i, 1]`` (its row of the (n_contact, 2) table). Nodes whose ``wall_node_state`` is
-    ``WALL_IDLE`` have no wall dashpot forces to complete. A zero step (``dt = 0``,
+    ``contact_dissipation[i, 1]`` (its row of the (n_contact, 2) table). Nodes whose
+    ``wall_node_state`` is ``WALL_IDLE`` have no wall dashpot forces to complete. A zero step (``dt = 0``,
     ``Simulation.evaluate``) does no work and changes nothing.
 
     ``contact_velocity_previous`` (n_contact, 2) holds ``v[n-1/2]`` (m/s) of the contact nodes
-    in contact-node order (kept by the driver before its velocity update); ``contact_index``
-    (n_node,) is each node's row in it (the ends of active segments are contact nodes).
+    in contact-node order (copied by the driver's move); the rows of a segment's ends are
+    columns 4 and 5 of ``pair_segment`` (the ends of active segments are contact nodes).
     """
     if dt == 0.0:
         # (and the wall's velocity over the step, displacement / dt, is undefined)
@@ -751,8 +765,8 @@ def _dashpot_mid_step_works(first, last, dt, position, velocity, contact_velocit
             nx = ey / length
             ny = -ex / length
             change = 0.0
-            row_a = contact_index[a]
-            row_b = contact_index[b]
+            row_a = pair_segment[p, 4]
+            row_b = pair_segment[p, 5]
             for d in range(2):
                 dv = (velocity[node, d] - contact_velocity_previous[i, d]
                       - (1.0 - xi) * (velocity[a, d] - contact_velocity_previous[row_a, d])

@@ -465,15 +465,18 @@ class Simulation:
         # End nodes of the active segments of each contact node (CSR), for its outward normal.
         index = np.full(n, -1, dtype=np.int64)
         index[self._contact_nodes] = np.arange(k)
-        # Each node's contact-node row (-1: none), and the rows in which the driver keeps the
-        # contact nodes' v_{n-1/2} for the dashpot works (scratch: written before it is read in
-        # every step with a contact).
+        # Each node's contact-node row (-1: none); the rows in which the driver's move copies
+        # the contact nodes' x_n and v_{n-1/2} for the contact kernels (scratch: written in
+        # every step before they are read), and their masses.
         self._contact_index = index
+        self._contact_position = np.zeros((k, 2))
         self._contact_velocity_previous = np.zeros((k, 2))
+        self._contact_mass = self.mass[self._contact_nodes]
         ends = self.seg_nodes[self.active_segments]
         owner = index[ends.ravel()]
         order = np.argsort(owner, kind="stable")
-        self._node_seg_ends = np.repeat(ends, 2, axis=0)[order]
+        # (as contact-node rows, where the kernel reads their positions)
+        self._node_seg_end_rows = index[np.repeat(ends, 2, axis=0)[order]]
         self._node_seg_ptr = np.zeros(k + 1, dtype=np.int64)
         np.cumsum(np.bincount(owner, minlength=k), out=self._node_seg_ptr[1:])
         self._verlet_margin = self.solver.verlet_margin * float(self.node_size.min())
@@ -488,8 +491,9 @@ class Simulation:
         self._pair_seg[:count] = pair_seg
         self._pair_count[0] = count
         _fill_pair_segments(count, self._pair_node, self._pair_seg, self._contact_body,
-                            self.seg_nodes, self.seg_element, self.seg_body, self.seg_size,
-                            self._pair_segment, self._pair_seg_size)
+                            self._contact_index, self.seg_nodes, self.seg_element,
+                            self.seg_body, self.seg_size, self._pair_segment,
+                            self._pair_seg_size)
         if old_count:
             new_keys = self._contact_nodes[pair_node] * len(self.seg_nodes) + pair_seg
             where = np.searchsorted(old_keys, new_keys)
@@ -897,8 +901,9 @@ class Simulation:
                 self._part_block_start, self._part_run_ptr, self._node_runs,
                 self._contact_nodes, self._contact_block_start, self._contact_tributary,
                 self._contact_size, self._contact_body, self._contact_velocity_previous,
-                self._contact_index, self._node_glue, self._node_element,
-                self._node_seg_ptr, self._node_seg_ends,
+                self._contact_index, self._contact_position, self._contact_mass,
+                self._node_glue, self._node_element,
+                self._node_seg_ptr, self._node_seg_end_rows,
                 self._edge_cie,
                 self.mesh.cie_elements, self.seg_nodes, self.seg_element, self.seg_body,
                 self.seg_size, self._seg_fan_ptr, self._seg_fan, self.active_segments,

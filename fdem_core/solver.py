@@ -3,7 +3,8 @@
 Central-difference integration with lumped masses. One step ``n`` of :func:`_advance`:
 
 1. move the walls and the nodes: ``x_n = x_{n-1} + dt v_{n-1/2}`` (skipped on the very first
-   evaluation of a run, which computes the forces at the initial configuration);
+   evaluation of a run, which computes the forces at the initial configuration), and copy the
+   contact nodes' ``x_n`` and ``v_{n-1/2}`` into their rows of the contact-node tables;
 2. refresh the Verlet contact list when a contact node moved more than half the margin
    (checked by each block of nodes as it moves them, :func:`contact_block_ranges`);
 3. internal forces at ``x_n``: bulk quads (each with its own Lamé constants, so bodies can have
@@ -418,38 +419,24 @@ def _undamped_velocity_update(first, last, dt, velocity, velocity_previous, mass
 
 @njit(cache=True, inline="always")
 def _contact_velocity_update(first, last, dt, contact_nodes, contact_velocity_previous,
-                             contact_force, velocity, mass, applied_force, has_applied_force,
-                             internal_force):
+                             contact_force, velocity, contact_mass, applied_force,
+                             has_applied_force, internal_force):
     """The velocity update of contact nodes ``first <= j < last`` (rows of the contact-node
     tables), after :func:`_undamped_velocity_update` has updated them as if without contact:
-    ``v = v_{n-1/2} + dt (f_ext + f_contact - f_int) / m`` from their kept ``v_{n-1/2}``
-    (:func:`_keep_contact_previous`), the formula every node had when the contact forces were
-    a (n_node, 2) array. Kept in contact-node rows, the contact forces are 1 / 6 of that array
+    ``v = v_{n-1/2} + dt (f_ext + f_contact - f_int) / m`` from their ``v_{n-1/2}`` (copied by
+    the driver's move) and masses in contact-node rows, the formula every node had when the
+    contact forces were a (n_node, 2) array. Kept in contact-node rows, the contact forces are 1 / 6 of that array
     and written in sequence; in it, the contact step touched a cache line of it for each
     contact node, scattered over the whole mesh."""
     for j in range(first, last):
         node = contact_nodes[j]
-        m = mass[node]
+        m = contact_mass[j]
         for d in range(2):
             if has_applied_force:
                 force = applied_force[node, d] + contact_force[j, d] - internal_force[node, d]
             else:
                 force = contact_force[j, d] - internal_force[node, d]
             velocity[node, d] = contact_velocity_previous[j, d] + dt * force / m
-
-
-@njit(cache=True, inline="always")
-def _keep_contact_previous(first, last, contact_nodes, velocity, contact_velocity_previous):
-    """``v_{n-1/2}`` of contact nodes ``first <= j < last``, kept before the velocity update
-    for the dashpot works, in rows ``j`` of ``contact_velocity_previous`` (n_contact, 2).
-
-    A compact table in contact-node order, written in sequence: kept in the rows of the
-    (n_node, 2) ``velocity_previous``, these scattered writes cost the biaxial step at 1e5
-    quads 4 % (1 thread), each a cache line read from memory and written back."""
-    for j in range(first, last):
-        node = contact_nodes[j]
-        contact_velocity_previous[j, 0] = velocity[node, 0]
-        contact_velocity_previous[j, 1] = velocity[node, 1]
 
 
 @njit(cache=True, inline="always")
@@ -487,18 +474,18 @@ def _contact_node_bookkeeping(first, last, pair_start, pair_dissipation, pair_ft
 
 
 @njit(cache=True)
-def _scatter_pair_forces(count, contact_index, pair_node, pair_segment, pair_xi, pair_state,
-                         pair_force, contact_force):
+def _scatter_pair_forces(count, pair_node, pair_segment, pair_xi, pair_state, pair_force,
+                         contact_force):
     """Add the force (N/m) of every active pair ``p < count`` to its slave node, and its
     reaction to the segment's end nodes, ``(1 - xi)`` and ``xi`` of it: serially, in pair
     order (a node may be the slave of some pairs and the master of others). ``contact_force``
     is (n_contact, 2), in contact-node rows: the slave's is ``pair_node``, the segment ends'
-    ``contact_index`` of theirs (the ends of an active segment are contact nodes)."""
+    are columns 4 and 5 of ``pair_segment`` (the ends of an active segment are contact nodes)."""
     for p in range(count):
         if pair_state[p] == 1:
             row = pair_node[p]
-            a = contact_index[pair_segment[p, 0]]
-            b = contact_index[pair_segment[p, 1]]
+            a = pair_segment[p, 4]
+            b = pair_segment[p, 5]
             xi = pair_xi[p]
             for d in range(2):
                 f = pair_force[p, d]
@@ -550,8 +537,7 @@ def _wall_forces_on_nodes(contact_nodes, wall_node_state, wall_ft_old, wall_ft_n
 
 
 @njit(parallel=True, cache=True)
-def _dashpot_works(dt, position, velocity, contact_velocity_previous, contact_index,
-                   contact_nodes, pair_start, pair_segment, pair_xi, pair_state,
+def _dashpot_works(dt, position, velocity, contact_velocity_previous, contact_nodes, pair_start, pair_segment, pair_xi, pair_state,
                    pair_dashpot_force, pair_dissipation,
                    wall_normal, wall_velocity, wall_displacement_step, wall_node_dashpot_force,
                    wall_node_dissipation, wall_node_state, contact_dissipation):
@@ -563,7 +549,7 @@ def _dashpot_works(dt, position, velocity, contact_velocity_previous, contact_in
         first = b * BLOCK
         last = min(first + BLOCK, n_contact)
         _dashpot_mid_step_works(first, last, dt, position, velocity,
-                                contact_velocity_previous, contact_index, contact_nodes,
+                                contact_velocity_previous, contact_nodes,
                                 pair_start, pair_segment, pair_xi, pair_state,
                                 pair_dashpot_force, pair_dissipation, wall_normal,
                                 wall_velocity, wall_displacement_step, wall_node_dashpot_force,
@@ -592,7 +578,8 @@ def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild, first_is_n
              cie_damping_energy, cie_pair_force, cie_block_start,
              part_block_start, part_run_ptr, node_runs,
              contact_nodes, contact_block_start, contact_tributary, contact_size,
-             contact_body, contact_velocity_previous, contact_index, node_origin,
+             contact_body, contact_velocity_previous, contact_index, contact_position,
+             contact_mass, node_origin,
              node_element, node_seg_ptr, node_seg_ends,
              edge_cie, cie_elements,
              seg_nodes, seg_element, seg_body, seg_size, seg_fan_ptr, seg_fan,
@@ -656,7 +643,12 @@ def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild, first_is_n
                     wall_point[w, d] += wall_displacement_step[w, d]
         rebuild = force_rebuild and k == 0
         check = not rebuild and n_contact > 0
-        if move or check:
+        # Each block also copies its contact nodes' x_n and v_{n-1/2} into their rows of
+        # contact_position and contact_velocity_previous, which is all the node-to-segment
+        # kernel reads of them (and the dashpot works and the velocity update, of v_{n-1/2}):
+        # the contact nodes lie all over the node arrays, and at 1e5 quads each of the kernel's
+        # reads of them missed the cache.
+        if move or n_contact > 0:
             # An integer count (a reduction Numba parallelises, exact whatever the threads).
             moved = 0
             limit2 = 0.25 * verlet_margin * verlet_margin
@@ -666,11 +658,17 @@ def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild, first_is_n
                         position[i, 0] += dt * velocity[i, 0]
                         position[i, 1] += dt * velocity[i, 1]
                 block_moved = 0
-                if check:
-                    for j in range(contact_block_start[b], contact_block_start[b + 1]):
-                        node = contact_nodes[j]
-                        dx = position[node, 0] - build_position[j, 0]
-                        dy = position[node, 1] - build_position[j, 1]
+                for j in range(contact_block_start[b], contact_block_start[b + 1]):
+                    node = contact_nodes[j]
+                    x = position[node, 0]
+                    y = position[node, 1]
+                    contact_position[j, 0] = x
+                    contact_position[j, 1] = y
+                    contact_velocity_previous[j, 0] = velocity[node, 0]
+                    contact_velocity_previous[j, 1] = velocity[node, 1]
+                    if check:
+                        dx = x - build_position[j, 0]
+                        dy = y - build_position[j, 1]
                         if dx * dx + dy * dy > limit2:
                             block_moved += 1
                 moved += block_moved
@@ -699,8 +697,9 @@ def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild, first_is_n
                 for col in range(pair_ft_old.shape[1]):
                     pair_ft_old[p, col] = pair_ft_new[p, col]
             pair_count[0] = count
-            _fill_pair_segments(count, pair_node, pair_seg, contact_body, seg_nodes, seg_element,
-                                seg_body, seg_size, pair_segment, pair_seg_size)
+            _fill_pair_segments(count, pair_node, pair_seg, contact_body, contact_index,
+                                seg_nodes, seg_element, seg_body, seg_size, pair_segment,
+                                pair_seg_size)
             for i in range(n_contact + 1):
                 pair_start[i] = 0
             for p in range(count):
@@ -765,8 +764,9 @@ def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild, first_is_n
             _clear_contact_forces(first, last, contact_force)
             if not any_contact:
                 continue
-            _segment_contacts(first, last, dt, position, velocity, mass, contact_nodes,
-                              contact_tributary, contact_size, node_seg_ptr, node_seg_ends,
+            _segment_contacts(first, last, dt, position, contact_position,
+                              contact_velocity_previous, contact_mass, contact_tributary,
+                              contact_size, node_seg_ptr, node_seg_ends,
                               pair_start, pair_seg, pair_segment, pair_seg_size, element_nodes,
                               seg_fan_ptr, seg_fan, normal_penalty, tangential_penalty, friction,
                               contact_damping, pair_ft_old, pair_ft_new, pair_force, pair_xi,
@@ -781,8 +781,8 @@ def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild, first_is_n
             _contact_node_bookkeeping(first, last, pair_start, pair_dissipation, pair_ft_old,
                                       pair_ft_new, wall_node_state, wall_node_dissipation,
                                       contact_dissipation)
-        _scatter_pair_forces(max(pair_count[0], 0), contact_index, pair_node, pair_segment,
-                             pair_xi, pair_state, pair_force, contact_force)
+        _scatter_pair_forces(max(pair_count[0], 0), pair_node, pair_segment, pair_xi,
+                             pair_state, pair_force, contact_force)
         for w in range(n_walls):
             wall_force_previous[w, 0] = wall_force[w, 0]
             wall_force_previous[w, 1] = wall_force[w, 1]
@@ -815,12 +815,7 @@ def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild, first_is_n
         # unbalanced force of the biaxial protocol; a run's last driver call records). In the
         # other steps only the supports (reactions) read it, and the other nodes' 16 bytes per
         # step are not written. The dashpot works (if there is a contact) read the contact
-        # nodes' from a compact table kept in every step (_keep_contact_previous; without
-        # local damping, by the velocity update's node blocks).
-        if any_contact and local_damping > 0.0:
-            for b in prange(n_node_blocks):
-                _keep_contact_previous(contact_block_start[b], contact_block_start[b + 1],
-                                       contact_nodes, velocity, contact_velocity_previous)
+        # nodes' from the compact table the move fills in every step.
         if not record:
             for j in range(fixed_nodes.shape[0]):
                 node = fixed_nodes[j]
@@ -863,17 +858,14 @@ def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild, first_is_n
             for b in prange(n_node_blocks):
                 first = b * BLOCK
                 last = min(first + BLOCK, n_nodes)
-                if any_contact:
-                    _keep_contact_previous(contact_block_start[b], contact_block_start[b + 1],
-                                           contact_nodes, velocity, contact_velocity_previous)
                 _undamped_velocity_update(first, last, dt, flat_velocity,
                                           flat_velocity_previous, mass, flat_applied_force,
                                           has_applied_force, flat_internal_force, record)
                 if any_contact:
                     _contact_velocity_update(contact_block_start[b], contact_block_start[b + 1],
                                              dt, contact_nodes, contact_velocity_previous,
-                                             contact_force, velocity, mass, applied_force,
-                                             has_applied_force, internal_force)
+                                             contact_force, velocity, contact_mass,
+                                             applied_force, has_applied_force, internal_force)
         for j in range(fixed_nodes.shape[0]):
             i = fixed_nodes[j]
             for d in range(2):
@@ -909,7 +901,7 @@ def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild, first_is_n
                 wall_velocity[w, 1] = speed * wall_normal[w, 1]
         # Contact dashpots: their work with the velocity after the step too (leapfrog).
         if any_contact:
-            _dashpot_works(dt, position, velocity, contact_velocity_previous, contact_index,
+            _dashpot_works(dt, position, velocity, contact_velocity_previous,
                            contact_nodes, pair_start,
                            pair_segment, pair_xi, pair_state, pair_dashpot_force,
                            pair_dissipation, wall_normal, wall_velocity, wall_displacement_step,

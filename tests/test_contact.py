@@ -475,12 +475,14 @@ def test_pair_and_contact_node_rows_match_the_current_pair_list(growth_runs):
         np.testing.assert_array_equal(
             rows[:, 3], np.where(other_body, sim.seg_body[seg], -1 - sim.seg_element[seg]))
         np.testing.assert_array_equal(sim._pair_seg_size[:count], sim.seg_size[seg])
+        # the contact-node rows of the segment's ends (the kernels read their positions there)
+        np.testing.assert_array_equal(sim._contact_nodes[rows[:, 4:6]], rows[:, :2])
         nodes = sim._contact_nodes
         np.testing.assert_array_equal(sim._contact_tributary, sim.node_tributary[nodes])
         np.testing.assert_array_equal(sim._contact_size, sim.node_size[nodes])
         np.testing.assert_array_equal(sim._contact_body, sim.node_body[nodes])
         for i in range(len(nodes)):
-            ends = sim._node_seg_ends[sim._node_seg_ptr[i]:sim._node_seg_ptr[i + 1]]
+            ends = nodes[sim._node_seg_end_rows[sim._node_seg_ptr[i]:sim._node_seg_ptr[i + 1]]]
             assert len(ends) > 0 and np.all(np.any(ends == nodes[i], axis=1))
 
 

@@ -16,17 +16,27 @@ def _segment_kernel(first, last, dt, position, velocity, mass, contact_nodes, no
                     seg_element, element_nodes, seg_body, seg_size, seg_fan_ptr, seg_fan, *rest):
     """``_segment_contacts`` on node- and segment-indexed input, laid out as the model lays it
     out for the kernel (rows per contact node, per pair: ``Simulation._refresh_contact_surfaces``
-    and :func:`fdem_core.contact._fill_pair_segments`)."""
+    and :func:`fdem_core.contact._fill_pair_segments`; the driver's move copies the contact
+    nodes' positions and velocities into their rows). The segments' end nodes that are not in
+    ``contact_nodes`` get rows after them, without pairs, as in a model, where they are contact
+    nodes too."""
+    ends = np.concatenate([seg_nodes[pair_seg].ravel(), seg_nodes[node_seg].ravel()])
+    extra = np.setdiff1d(np.unique(ends), contact_nodes)
+    rows = np.concatenate([contact_nodes, extra]).astype(np.int64)
+    contact_index = np.full(len(position), -1, dtype=np.int64)
+    contact_index[rows] = np.arange(len(rows))
+    pair_start = np.concatenate([pair_start, np.full(len(extra), pair_start[-1])])
+    node_seg_ptr = np.concatenate([node_seg_ptr, np.full(len(extra), node_seg_ptr[-1])])
     count = len(pair_seg)
-    pair_node = np.repeat(np.arange(len(contact_nodes)), np.diff(pair_start))
+    pair_node = np.repeat(np.arange(len(rows)), np.diff(pair_start))
     pair_segment = np.full((count, PAIR_SEGMENT_COLUMNS), -99, dtype=np.int64)
     pair_seg_size = np.full(count, np.nan)
-    _fill_pair_segments(count, pair_node, pair_seg, node_body[contact_nodes], seg_nodes,
+    _fill_pair_segments(count, pair_node, pair_seg, node_body[rows], contact_index, seg_nodes,
                         seg_element, seg_body, seg_size, pair_segment, pair_seg_size)
-    _segment_contacts(first, last, dt, position, velocity, mass, contact_nodes,
-                      node_tributary[contact_nodes], node_size[contact_nodes], node_seg_ptr,
-                      seg_nodes[node_seg], pair_start, pair_seg, pair_segment, pair_seg_size,
-                      element_nodes, seg_fan_ptr, seg_fan, *rest)
+    _segment_contacts(first, last, dt, position, position[rows], velocity[rows], mass[rows],
+                      node_tributary[rows], node_size[rows], node_seg_ptr,
+                      contact_index[seg_nodes[node_seg]], pair_start, pair_seg, pair_segment,
+                      pair_seg_size, element_nodes, seg_fan_ptr, seg_fan, *rest)
 
 
 def _reference_force(gap, gap_rate, slide_rate, ft_old, length, h, mass, mu, half):
@@ -470,8 +480,8 @@ def test_dashpot_work_is_completed_at_the_mean_velocity():
     position = np.array([[0.0, 0.0], [1e-3, 0.0], [0.4e-3, -1e-7]])  # segment 0-1, slave 2
     before = rng.normal(0, 0.1, (3, 2))
     after = rng.normal(0, 0.1, (3, 2))
-    # the pair's segment: ends 0 and 1, element 0, master body 1
-    pair_segment = np.array([[0, 1, 0, 1]], dtype=np.int64)
+    # the pair's segment: ends 0 and 1 (contact-node rows 1 and 2), element 0, master body 1
+    pair_segment = np.array([[0, 1, 0, 1, 1, 2]], dtype=np.int64)
     xi, force = 0.4, 3.7
     normal = np.array([0.0, -1.0])  # (ty, -tx) of a segment along +x
     wall_normal = np.array([[0.0, 1.0]])
@@ -480,11 +490,10 @@ def test_dashpot_work_is_completed_at_the_mean_velocity():
     wall_dissipation = np.full((3, 1, 2), 0.5)  # one row per contact node
     node_dissipation = np.full((3, 2), 0.125)  # contact-node rows
     # contact nodes: the slave (worked on here), then the segment's ends; v[n-1/2] of each in
-    # contact-node order, and each node's row
+    # contact-node order
     contact_nodes = np.array([2, 0, 1], dtype=np.int64)
-    contact_index = np.array([1, 2, 0], dtype=np.int64)
     _dashpot_mid_step_works(
-        0, 1, DT, position, after, before[contact_nodes], contact_index, contact_nodes,
+        0, 1, DT, position, after, before[contact_nodes], contact_nodes,
         np.array([0, 1, 1, 1], dtype=np.int64), pair_segment, np.array([xi]),
         np.array([1], dtype=np.int8), np.array([force]), dissipation,
         wall_normal, wall_after, wall_before * DT, np.array([[2 * force], [0.0], [0.0]]),
