@@ -739,8 +739,8 @@ def _dashpot_mid_step_works(first, last, dt, position, velocity, contact_velocit
     against 140 J/m of work. Writes ``pair_dissipation[:, 1]`` and ``wall_node_dissipation[i,
     :, 1]`` for the contact nodes ``first <= i < last`` and adds each node's sum to
     ``contact_dissipation[i, 1]`` (its row of the (n_contact, 2) table). Nodes whose
-    ``wall_node_state`` is ``WALL_IDLE`` have no wall dashpot forces to complete. A zero step (``dt = 0``,
-    ``Simulation.evaluate``) does no work and changes nothing.
+    ``wall_node_state`` is ``WALL_IDLE`` have no wall dashpot forces to complete. A zero step
+    (``dt = 0``, ``Simulation.evaluate``) does no work and changes nothing.
 
     ``contact_velocity_previous`` (n_contact, 2) holds ``v[n-1/2]`` (m/s) of the contact nodes
     in contact-node order (copied by the driver's move); the rows of a segment's ends are

@@ -442,21 +442,23 @@ class Simulation:
         self._contact_nodes = np.flatnonzero(self.node_tributary > 0).astype(np.int64)
         self._contact_block_start = _solver.contact_block_ranges(self._contact_nodes, n)
         k = len(self._contact_nodes)
+        # Each new contact node's row in the old contact-node tables (-1: new on the list),
+        # from which the per-node results below are carried over (vectorised: a Python loop
+        # over the contact nodes cost most of a refresh).
+        old_row = np.full(n, -1, dtype=np.int64)
+        old_row[old_nodes] = np.arange(len(old_nodes))
+        source = old_row[self._contact_nodes]
+        stays = source >= 0
         # The contact force (N/m) of each contact node, in contact-node rows (no other node
         # gets any); a node that stays on the list keeps its force, one taken off loses it.
         # The dissipation summed at each node moves to its new row, or off the list.
         old_force = getattr(self, "_contact_force", np.zeros((0, 2)))
         self._contact_force = np.zeros((k, 2))
-        old_dissipation = getattr(self, "_contact_dissipation", np.zeros((0, 2)))
+        self._contact_force[stays] = old_force[source[stays]]
         off_list = self._off_list_contact_dissipation
-        off_list[old_nodes] = old_dissipation
+        off_list[old_nodes] = getattr(self, "_contact_dissipation", np.zeros((0, 2)))
         self._contact_dissipation = off_list[self._contact_nodes]
         off_list[self._contact_nodes] = 0.0
-        if len(old_force):
-            old_row = np.full(n, -1, dtype=np.int64)
-            old_row[old_nodes] = np.arange(len(old_nodes))
-            source = old_row[self._contact_nodes]
-            self._contact_force[source >= 0] = old_force[source[source >= 0]]
         # What the contact kernels read of each contact node, in contact-node order (read in
         # that order, these rows stream; looked up by node id, each would be a cache miss).
         self._contact_tributary = self.node_tributary[self._contact_nodes]
@@ -519,15 +521,10 @@ class Simulation:
         # every node's wall contacts are computed in the next step (see contact._wall_contacts)
         self._wall_node_state = np.ones(k, dtype=np.int8)
         if old_wall_ft is not None and old_wall_ft.shape[1] == n_walls:
-            # Vectorised carry-over (a Python loop over the contact nodes cost most of a
-            # refresh): each new contact node takes the rows of its old contact-node index.
-            old_index = np.full(n, -1, dtype=np.int64)
-            old_index[old_nodes] = np.arange(len(old_nodes))
-            source = old_index[self._contact_nodes]
-            kept = source >= 0
-            self._wall_ft_old[kept] = old_wall_ft[source[kept]]
+            # each new contact node takes the rows of its old contact-node index
+            self._wall_ft_old[stays] = old_wall_ft[source[stays]]
             for name, values in old_wall_results.items():
-                getattr(self, name)[kept] = values[source[kept]]
+                getattr(self, name)[stays] = values[source[stays]]
 
     def _glue_groups(self) -> np.ndarray:
         """Group of every node: nodes held together by CIE points that still act share one.

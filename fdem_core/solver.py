@@ -425,9 +425,9 @@ def _contact_velocity_update(first, last, dt, contact_nodes, contact_velocity_pr
     tables), after :func:`_undamped_velocity_update` has updated them as if without contact:
     ``v = v_{n-1/2} + dt (f_ext + f_contact - f_int) / m`` from their ``v_{n-1/2}`` (copied by
     the driver's move) and masses in contact-node rows, the formula every node had when the
-    contact forces were a (n_node, 2) array. Kept in contact-node rows, the contact forces are 1 / 6 of that array
-    and written in sequence; in it, the contact step touched a cache line of it for each
-    contact node, scattered over the whole mesh."""
+    contact forces were a (n_node, 2) array. Kept in contact-node rows, the contact forces are
+    1 / 6 of that array and written in sequence; in it, the contact step touched a cache line
+    for each contact node, scattered over the whole mesh."""
     for j in range(first, last):
         node = contact_nodes[j]
         m = contact_mass[j]
@@ -456,9 +456,8 @@ def _contact_node_bookkeeping(first, last, pair_start, pair_dissipation, pair_ft
     """After the contact kernels, for contact nodes ``first <= i < last``: add this step's
     dissipation of their pairs and walls to their rows of ``contact_dissipation`` (n_contact,
     2) (J/m; kept in node rows, each node's was a cache line scattered over the mesh), and
-    make their
-    pairs' new history the one the next step reads (each pair is one node's, so this runs in
-    parallel over node blocks once the kernels are done with it)."""
+    make their pairs' new history the one the next step reads (each pair is one node's, so
+    this runs in parallel over node blocks once the kernels are done with it)."""
     n_walls = wall_node_dissipation.shape[1]
     for i in range(first, last):
         for p in range(pair_start[i], pair_start[i + 1]):
@@ -537,8 +536,8 @@ def _wall_forces_on_nodes(contact_nodes, wall_node_state, wall_ft_old, wall_ft_n
 
 
 @njit(parallel=True, cache=True)
-def _dashpot_works(dt, position, velocity, contact_velocity_previous, contact_nodes, pair_start, pair_segment, pair_xi, pair_state,
-                   pair_dashpot_force, pair_dissipation,
+def _dashpot_works(dt, position, velocity, contact_velocity_previous, contact_nodes, pair_start,
+                   pair_segment, pair_xi, pair_state, pair_dashpot_force, pair_dissipation,
                    wall_normal, wall_velocity, wall_displacement_step, wall_node_dashpot_force,
                    wall_node_dissipation, wall_node_state, contact_dissipation):
     """The dashpot works of every contact over the second half-step
