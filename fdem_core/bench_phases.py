@@ -3,8 +3,8 @@
 The driver (:func:`fdem_core.solver._advance`) runs every phase of a step inside one compiled
 loop, where no clock can be read. To see where a step's time goes, each phase is run here on its
 own, with the arrays of a :class:`~fdem_core.simulation.Simulation` in a given state, by a loop
-that is the driver's loop for that phase (same kernels, same ``prange``), repeated and timed from
-Python:
+that is the driver's loop for that phase (same kernels, same ``prange`` and scheduling,
+:mod:`fdem_core.scheduling`), repeated and timed from Python:
 
 * ``bulk``: internal forces of the quads (:func:`fdem_core.bulk._quad_forces`);
 * ``cohesive``: CIE forces (:func:`fdem_core.cohesive._cie_forces`, on a copy of the CIE state,
@@ -39,13 +39,15 @@ import copy
 import math
 import time
 
+import numba
 import numpy as np
 from numba import njit, prange
 
 from .bulk import _quad_forces
 from .cohesive import _cie_forces
 from .contact import _build_candidates, _segment_contacts, _wall_contacts
-from .solver import (BLOCK, _clear_contact_forces, _contact_node_bookkeeping,
+from .scheduling import COUNTER_STRIDE, reset_shares, take_item
+from .solver import (BLOCK, NODE_ITEM_BLOCKS, _clear_contact_forces, _contact_node_bookkeeping,
                      _contact_velocity_update, _dashpot_works, _gathered_forces,
                      _scatter_pair_forces, _undamped_velocity_update,
                      _wall_forces_on_nodes)
@@ -54,7 +56,7 @@ __all__ = ["phase_times"]
 
 
 @njit(parallel=True, cache=True)
-def _element_loop_phase(repeats, with_cie, with_gather, step, position, velocity,
+def _element_loop_phase(repeats, n_workers, with_cie, with_gather, step, position, velocity,
                         element_nodes, shape_gradient, element_area, hourglass_vector,
                         lame_lambda, shear_modulus, hourglass_stiffness, element_force,
                         element_stress, element_strain_energy, element_damping_power,
@@ -75,32 +77,42 @@ def _element_loop_phase(repeats, with_cie, with_gather, step, position, velocity
     # of the boundary nodes. The tables and force arrays are flat views, as the driver passes.
     n_elements = element_nodes.shape[0]
     n_parts = part_block_start.shape[0] - 1
+    schedule = np.zeros(n_workers * COUNTER_STRIDE, dtype=np.int64)
     for _ in range(repeats):
-        for part in prange(n_parts):
-            for b in range(part_block_start[part], part_block_start[part + 1]):
-                first = b * BLOCK
-                last = min(first + BLOCK, n_elements)
-                _quad_forces(first, last, position, velocity, element_nodes, shape_gradient,
-                             element_area, hourglass_vector, lame_lambda, shear_modulus,
-                             hourglass_stiffness, beta, element_force, element_stress,
-                             element_strain_energy, element_damping_power,
-                             element_damping_energy, dt, False)
-                if with_cie:
-                    _cie_forces(cie_block_start[b], cie_block_start[b + 1], step, position,
-                                velocity, cie_nodes, cie_weight, kn0, ks0, tensile_strength,
-                                cohesion, tan_phi, g1, g2, mixed_law, mixed_exponent, friction,
-                                beta, release_fraction, point_initiated, point_damage,
-                                point_dm0, point_teff0, point_dmf, point_dm_max, point_slip,
-                                point_traction, point_separation, point_released,
-                                cie_failure_step, cie_failure_mode, cie_released,
-                                cie_fracture_energy, cie_friction_energy, cie_elastic_energy,
-                                cie_damping_power, cie_damping_energy, dt, cie_pair_force, False)
-            if with_gather:
-                for r in range(part_run_ptr[part], part_run_ptr[part + 1]):
-                    _gathered_forces(node_runs[r, 0], node_runs[r, 1], node_elem_ptr,
-                                     node_elem_entry, node_elem_four, node_cie_ptr,
-                                     node_cie_entry, own_corner, node_cie_pair,
-                                     element_corners, cie_pair_forces, internal_force)
+        reset_shares(schedule, 0, n_workers)
+        for worker in prange(n_workers):
+            visit = 0
+            while visit < n_workers:
+                part = take_item(schedule, 0, worker, visit, n_workers, n_parts)
+                if part < 0:
+                    visit += 1
+                    continue
+                for b in range(part_block_start[part], part_block_start[part + 1]):
+                    first = b * BLOCK
+                    last = min(first + BLOCK, n_elements)
+                    _quad_forces(first, last, position, velocity, element_nodes,
+                                 shape_gradient, element_area, hourglass_vector, lame_lambda,
+                                 shear_modulus, hourglass_stiffness, beta, element_force,
+                                 element_stress, element_strain_energy, element_damping_power,
+                                 element_damping_energy, dt, False)
+                    if with_cie:
+                        _cie_forces(cie_block_start[b], cie_block_start[b + 1], step,
+                                    position, velocity, cie_nodes, cie_weight, kn0, ks0,
+                                    tensile_strength, cohesion, tan_phi, g1, g2, mixed_law,
+                                    mixed_exponent, friction, beta, release_fraction,
+                                    point_initiated, point_damage, point_dm0, point_teff0,
+                                    point_dmf, point_dm_max, point_slip, point_traction,
+                                    point_separation, point_released, cie_failure_step,
+                                    cie_failure_mode, cie_released, cie_fracture_energy,
+                                    cie_friction_energy, cie_elastic_energy,
+                                    cie_damping_power, cie_damping_energy, dt, cie_pair_force,
+                                    False)
+                if with_gather:
+                    for r in range(part_run_ptr[part], part_run_ptr[part + 1]):
+                        _gathered_forces(node_runs[r, 0], node_runs[r, 1], node_elem_ptr,
+                                         node_elem_entry, node_elem_four, node_cie_ptr,
+                                         node_cie_entry, own_corner, node_cie_pair,
+                                         element_corners, cie_pair_forces, internal_force)
         if with_gather:
             for r in prange(part_run_ptr[n_parts], part_run_ptr[n_parts + 1]):
                 _gathered_forces(node_runs[r, 0], node_runs[r, 1], node_elem_ptr,
@@ -110,7 +122,7 @@ def _element_loop_phase(repeats, with_cie, with_gather, step, position, velocity
 
 
 @njit(parallel=True, cache=True)
-def _narrow_phase(repeats, dt, position, velocity, mass, contact_nodes, contact_position,
+def _narrow_phase(repeats, n_workers, dt, position, velocity, mass, contact_nodes, contact_position,
                   contact_velocity, contact_mass, contact_tributary,
                   contact_size, node_seg_ptr, node_seg_ends, pair_start, pair_seg, pair_segment,
                   pair_seg_size, element_nodes, seg_fan_ptr, seg_fan, normal_penalty,
@@ -120,25 +132,34 @@ def _narrow_phase(repeats, dt, position, velocity, mass, contact_nodes, contact_
                   wall_velocity, wall_friction,
                   wall_ft_old, wall_ft_new, wall_node_force, wall_node_energy,
                   wall_node_dissipation, wall_node_dashpot_force, wall_node_state):
+    n_contact = contact_nodes.shape[0]
+    n_blocks = (n_contact + BLOCK - 1) // BLOCK
+    schedule = np.zeros(n_workers * COUNTER_STRIDE, dtype=np.int64)
     for _ in range(repeats):
-        n_contact = contact_nodes.shape[0]
-        for b in prange((n_contact + BLOCK - 1) // BLOCK):
-            first = b * BLOCK
-            last = min(first + BLOCK, n_contact)
-            _segment_contacts(first, last, dt, position, contact_position, contact_velocity,
-                              contact_mass, contact_tributary, contact_size, node_seg_ptr,
-                              node_seg_ends,
-                              pair_start, pair_seg, pair_segment, pair_seg_size, element_nodes,
-                              seg_fan_ptr, seg_fan, normal_penalty, tangential_penalty, friction,
-                              contact_damping, pair_ft_old, pair_ft_new, pair_force, pair_xi,
-                              pair_gap, pair_state, pair_energy, pair_dissipation,
-                              pair_dashpot_force)
-            _wall_contacts(first, last, dt, position, velocity, mass, contact_nodes,
-                           contact_tributary, contact_size, build_position, verlet_margin,
-                           wall_point, wall_normal, wall_velocity,
-                           wall_friction, normal_penalty, tangential_penalty, contact_damping,
-                           wall_ft_old, wall_ft_new, wall_node_force, wall_node_energy,
-                           wall_node_dissipation, wall_node_dashpot_force, wall_node_state)
+        reset_shares(schedule, 0, n_workers)
+        for worker in prange(n_workers):
+            visit = 0
+            while visit < n_workers:
+                b = take_item(schedule, 0, worker, visit, n_workers, n_blocks)
+                if b < 0:
+                    visit += 1
+                    continue
+                first = b * BLOCK
+                last = min(first + BLOCK, n_contact)
+                _segment_contacts(first, last, dt, position, contact_position,
+                                  contact_velocity, contact_mass, contact_tributary,
+                                  contact_size, node_seg_ptr, node_seg_ends, pair_start,
+                                  pair_seg, pair_segment, pair_seg_size, element_nodes,
+                                  seg_fan_ptr, seg_fan, normal_penalty, tangential_penalty,
+                                  friction, contact_damping, pair_ft_old, pair_ft_new,
+                                  pair_force, pair_xi, pair_gap, pair_state, pair_energy,
+                                  pair_dissipation, pair_dashpot_force)
+                _wall_contacts(first, last, dt, position, velocity, mass, contact_nodes,
+                               contact_tributary, contact_size, build_position, verlet_margin,
+                               wall_point, wall_normal, wall_velocity, wall_friction,
+                               normal_penalty, tangential_penalty, contact_damping,
+                               wall_ft_old, wall_ft_new, wall_node_force, wall_node_energy,
+                               wall_node_dissipation, wall_node_dashpot_force, wall_node_state)
 
 
 @njit(parallel=True, cache=True)
@@ -175,34 +196,57 @@ def _dashpot_phase(repeats, *args):
 
 
 @njit(parallel=True, cache=True)
-def _integration_phase(repeats, dt, position, velocity, mass, contact_nodes, contact_block_start,
-                       contact_position, contact_velocity_previous, contact_mass, contact_force,
-                       internal_force):
+def _integration_phase(repeats, n_workers, dt, position, velocity, mass, contact_nodes,
+                       contact_block_start, contact_position, contact_velocity_previous,
+                       contact_mass, contact_force, internal_force):
     # The driver's two node loops (move, with the copy of the contact nodes' position and
     # velocity; velocity update without local damping: every node as if without contact, then
     # the contact nodes, from their copied velocities), on scratch copies, as in a step with
     # contact that does not record (the Verlet check is left out).
     n_nodes = position.shape[0]
+    n_blocks = (n_nodes + BLOCK - 1) // BLOCK
+    n_items = (n_blocks + NODE_ITEM_BLOCKS - 1) // NODE_ITEM_BLOCKS
     flat_velocity = velocity.reshape(-1)
     flat_internal_force = internal_force.reshape(-1)
+    schedule = np.zeros(2 * n_workers * COUNTER_STRIDE, dtype=np.int64)
     for _ in range(repeats):
-        for b in prange((n_nodes + BLOCK - 1) // BLOCK):
-            for i in range(b * BLOCK, min(b * BLOCK + BLOCK, n_nodes)):
-                position[i, 0] += dt * velocity[i, 0]
-                position[i, 1] += dt * velocity[i, 1]
-            for j in range(contact_block_start[b], contact_block_start[b + 1]):
-                node = contact_nodes[j]
-                for d in range(2):
-                    contact_position[j, d] = position[node, d]
-                    contact_velocity_previous[j, d] = velocity[node, d]
-        for b in prange((n_nodes + BLOCK - 1) // BLOCK):
-            first = b * BLOCK
-            last = min(first + BLOCK, n_nodes)
-            _undamped_velocity_update(first, last, dt, flat_velocity, flat_velocity, mass,
-                                      flat_velocity, False, flat_internal_force, False)
-            _contact_velocity_update(contact_block_start[b], contact_block_start[b + 1], dt,
-                                     contact_nodes, contact_velocity_previous, contact_force,
-                                     velocity, contact_mass, velocity, False, internal_force)
+        reset_shares(schedule, 0, n_workers)
+        for worker in prange(n_workers):
+            visit = 0
+            while visit < n_workers:
+                item = take_item(schedule, 0, worker, visit, n_workers, n_items)
+                if item < 0:
+                    visit += 1
+                    continue
+                for b in range(item * NODE_ITEM_BLOCKS,
+                               min(item * NODE_ITEM_BLOCKS + NODE_ITEM_BLOCKS, n_blocks)):
+                    for i in range(b * BLOCK, min(b * BLOCK + BLOCK, n_nodes)):
+                        position[i, 0] += dt * velocity[i, 0]
+                        position[i, 1] += dt * velocity[i, 1]
+                    for j in range(contact_block_start[b], contact_block_start[b + 1]):
+                        node = contact_nodes[j]
+                        for d in range(2):
+                            contact_position[j, d] = position[node, d]
+                            contact_velocity_previous[j, d] = velocity[node, d]
+        reset_shares(schedule, 1, n_workers)
+        for worker in prange(n_workers):
+            visit = 0
+            while visit < n_workers:
+                item = take_item(schedule, 1, worker, visit, n_workers, n_items)
+                if item < 0:
+                    visit += 1
+                    continue
+                for b in range(item * NODE_ITEM_BLOCKS,
+                               min(item * NODE_ITEM_BLOCKS + NODE_ITEM_BLOCKS, n_blocks)):
+                    first = b * BLOCK
+                    last = min(first + BLOCK, n_nodes)
+                    _undamped_velocity_update(first, last, dt, flat_velocity, flat_velocity,
+                                              mass, flat_velocity, False, flat_internal_force,
+                                              False)
+                    _contact_velocity_update(contact_block_start[b], contact_block_start[b + 1],
+                                             dt, contact_nodes, contact_velocity_previous,
+                                             contact_force, velocity, contact_mass, velocity,
+                                             False, internal_force)
 
 
 #: Shortest timed interval (s). The CPU time of a thread other than the caller is brought up
@@ -260,6 +304,7 @@ def phase_times(sim, repeats: int = 20) -> dict:
     tan_phi = float(np.tan(np.radians(law.friction_angle)))
     E = sim.material.youngs_modulus
     out = {}
+    workers = numba.get_num_threads()  # as the driver is called with
     scratch_force = np.zeros_like(sim.element_force)
     st = copy.deepcopy(sim.cie_state)
     loop_args = (
@@ -289,8 +334,8 @@ def phase_times(sim, repeats: int = 20) -> dict:
     runs = {name: [] for name in variants}
     for _ in range(rounds):
         for name, flags in variants.items():
-            runs[name].append(_timed(_element_loop_phase, max(1, repeats // rounds), *flags,
-                                     *loop_args))
+            runs[name].append(_timed(_element_loop_phase, max(1, repeats // rounds), workers,
+                                     *flags, *loop_args))
     best = {name: tuple(min(run[k] for run in runs[name]) for k in range(2)) for name in runs}
     out["bulk"] = best["bulk"]
     # what the CIEs, then the gather of the parts and of the boundary nodes, add to the loop
@@ -298,7 +343,7 @@ def phase_times(sim, repeats: int = 20) -> dict:
     out["gather"] = tuple(best["full"][k] - best["with_cie"][k] for k in range(2))
     capacity = sim._pair_node.shape[0]
     out["contact_narrow"] = _timed(
-        _narrow_phase, repeats, sim.dt, sim.position, sim.velocity, sim.mass,
+        _narrow_phase, repeats, workers, sim.dt, sim.position, sim.velocity, sim.mass,
         sim._contact_nodes, sim.position[sim._contact_nodes], sim.velocity[sim._contact_nodes],
         sim._contact_mass, sim._contact_tributary, sim._contact_size, sim._node_seg_ptr,
         sim._node_seg_end_rows, sim._pair_start, sim._pair_seg, sim._pair_segment,
@@ -338,7 +383,7 @@ def phase_times(sim, repeats: int = 20) -> dict:
         sim.wall_velocity, sim._wall_displacement_step, sim._wall_node_dashpot_force,
         sim._wall_node_dissipation.copy(), sim._wall_node_state,
         sim._contact_dissipation.copy())
-    out["integration"] = _timed(_integration_phase, repeats, 0.0, sim.position.copy(),
+    out["integration"] = _timed(_integration_phase, repeats, workers, 0.0, sim.position.copy(),
                                 sim.velocity.copy(), sim.mass, sim._contact_nodes,
                                 sim._contact_block_start, sim._contact_position.copy(),
                                 sim._contact_velocity_previous.copy(), sim._contact_mass,

@@ -870,7 +870,7 @@ class Simulation:
         while n_steps > 0:
             status, done, needed = _solver._advance(
                 n_steps, self.step + (1 if first_is_new else 0), self.dt, skip_first_move,
-                force_rebuild, first_is_new,
+                force_rebuild, first_is_new, numba.get_num_threads(),
                 self.position, self.velocity, self.velocity_previous, self.mass, self.fixed,
                 self.prescribed_velocity, fixed_nodes, self.applied_force, has_applied,
                 self._reaction_previous, self._node_elem_ptr, self._node_elem_entry,

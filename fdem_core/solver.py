@@ -18,6 +18,11 @@ Central-difference integration with lumped masses. One step ``n`` of :func:`_adv
 5. external work of walls, applied loads and supports (trapezoidal rule);
 6. ``v_{n+1/2} = v_{n-1/2} + dt (f_ext + f_contact - f_int) / m``; supports and servo walls.
 
+The two costliest loops, the element parts of 3 and the contact-node blocks of 4, hand their
+items to the threads as they ask for them (:mod:`fdem_core.scheduling`), not in equal shares
+fixed in advance: on a shared machine one core is often slowed for a while, and a loop lasts
+as long as its slowest thread.
+
 After a call the arrays hold ``x_n``, ``v_{n+1/2}`` and ``v_{n-1/2}`` (``velocity_previous``), and
 every stored energy is evaluated at ``x_n``; :func:`_ledger` turns them into the energy ledger.
 The element stresses, the stored energies of the elements, the tractions and energies of
@@ -39,6 +44,7 @@ from .bulk import _quad_forces
 from .cohesive import _cie_forces
 from .contact import (WALL_IDLE, _build_candidates, _dashpot_mid_step_works,
                       _fill_pair_segments, _segment_contacts, _wall_contacts)
+from .scheduling import COUNTER_STRIDE, reset_shares, take_item
 
 STATUS_DONE = 0
 STATUS_GROW_PAIRS = 1
@@ -49,6 +55,10 @@ STATUS_NOT_FINITE = 3
 #: loop over a block themselves: a call per item, with tens of array arguments whose structures
 #: are copied and reference-counted at every call, cost more than the item's arithmetic.
 BLOCK = 256
+#: Node blocks per work item of the node loops (the move, the velocity update), drawn by the
+#: threads one by one (:mod:`fdem_core.scheduling`): a node block is too little work for an
+#: atomic draw (1024 nodes per item, about 1 us of moving them).
+NODE_ITEM_BLOCKS = 4
 
 # Ledger slots (J/m), see DESIGN §3 "Energy ledger".
 LEDGER_NAMES = ("external_work", "strain_energy", "cohesive_energy", "contact_energy",
@@ -558,7 +568,7 @@ def _dashpot_works(dt, position, velocity, contact_velocity_previous, contact_no
 
 @njit(parallel=True, cache=True)
 def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild, first_is_new,
-             position, velocity, velocity_previous, mass, fixed, prescribed_velocity,
+             n_workers, position, velocity, velocity_previous, mass, fixed, prescribed_velocity,
              fixed_nodes, applied_force, has_applied_force, reaction_previous,
              node_elem_ptr, node_elem_entry, node_elem_four, node_cie_ptr, node_cie_entry,
              own_corner, node_cie_pair, internal_force, contact_force,
@@ -596,6 +606,9 @@ def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild, first_is_n
              local_damping, node_local_damping_energy, work_accumulator):
     """Advance the model by up to ``n_steps`` steps; see the module docstring.
 
+    ``n_workers`` is the number of threads the two dynamically scheduled loops start
+    (``numba.get_num_threads()`` of the caller; it changes only the speed).
+
     Returns
     -------
     status : int
@@ -627,6 +640,10 @@ def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild, first_is_n
     flat_node_cie_pair = node_cie_pair.reshape(-1)
     flat_node_elem_four = node_elem_four.reshape(-1)
     n_node_blocks = (n_nodes + BLOCK - 1) // BLOCK
+    n_node_items = (n_node_blocks + NODE_ITEM_BLOCKS - 1) // NODE_ITEM_BLOCKS
+    # The share counters of the loops scheduled by fdem_core.scheduling: element parts (0),
+    # contact-node blocks (1), node items of the move (2) and of the velocity update (3).
+    schedule = np.zeros(4 * n_workers * COUNTER_STRIDE, dtype=np.int64)
     # Whether the previous step may have left contact forces to clear (unknown at the start).
     had_contact = True
     for k in range(n_steps):
@@ -651,26 +668,36 @@ def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild, first_is_n
             # An integer count (a reduction Numba parallelises, exact whatever the threads).
             moved = 0
             limit2 = 0.25 * verlet_margin * verlet_margin
-            for b in prange(n_node_blocks):
-                if move:
-                    for i in range(b * BLOCK, min(b * BLOCK + BLOCK, n_nodes)):
-                        position[i, 0] += dt * velocity[i, 0]
-                        position[i, 1] += dt * velocity[i, 1]
-                block_moved = 0
-                for j in range(contact_block_start[b], contact_block_start[b + 1]):
-                    node = contact_nodes[j]
-                    x = position[node, 0]
-                    y = position[node, 1]
-                    contact_position[j, 0] = x
-                    contact_position[j, 1] = y
-                    contact_velocity_previous[j, 0] = velocity[node, 0]
-                    contact_velocity_previous[j, 1] = velocity[node, 1]
-                    if check:
-                        dx = x - build_position[j, 0]
-                        dy = y - build_position[j, 1]
-                        if dx * dx + dy * dy > limit2:
-                            block_moved += 1
-                moved += block_moved
+            reset_shares(schedule, 2, n_workers)
+            for worker in prange(n_workers):
+                worker_moved = 0
+                visit = 0
+                while visit < n_workers:
+                    item = take_item(schedule, 2, worker, visit, n_workers, n_node_items)
+                    if item < 0:
+                        visit += 1
+                        continue
+                    for b in range(item * NODE_ITEM_BLOCKS,
+                                   min(item * NODE_ITEM_BLOCKS + NODE_ITEM_BLOCKS,
+                                       n_node_blocks)):
+                        if move:
+                            for i in range(b * BLOCK, min(b * BLOCK + BLOCK, n_nodes)):
+                                position[i, 0] += dt * velocity[i, 0]
+                                position[i, 1] += dt * velocity[i, 1]
+                        for j in range(contact_block_start[b], contact_block_start[b + 1]):
+                            node = contact_nodes[j]
+                            x = position[node, 0]
+                            y = position[node, 1]
+                            contact_position[j, 0] = x
+                            contact_position[j, 1] = y
+                            contact_velocity_previous[j, 0] = velocity[node, 0]
+                            contact_velocity_previous[j, 1] = velocity[node, 1]
+                            if check:
+                                dx = x - build_position[j, 0]
+                                dy = y - build_position[j, 1]
+                                if dx * dx + dy * dy > limit2:
+                                    worker_moved += 1
+                moved += worker_moved
             rebuild = rebuild or moved > 0
         if rebuild and n_contact > 0:
             # A blown-up state would send the cell binning out of bounds: stop here instead.
@@ -710,36 +737,45 @@ def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild, first_is_n
                 build_position[i, 1] = position[contact_nodes[i], 1]
         # 3. Internal forces: per part (gather_parts), its element blocks, each followed by
         # its CIEs, then the gather of the part's interior nodes while their corner forces
-        # are in cache; then the boundary nodes.
+        # are in cache; then the boundary nodes. The threads draw the parts as they finish
+        # (fdem_core.scheduling): one slowed by the machine does fewer of them.
         n_changed = 0
         record = k == n_steps - 1
-        for part in prange(n_parts):
+        reset_shares(schedule, 0, n_workers)
+        for worker in prange(n_workers):
             # (counts the CIEs that failed or were released in this step: they change the
             # contact surfaces)
             changed = 0
-            for b in range(part_block_start[part], part_block_start[part + 1]):
-                first = b * BLOCK
-                last = min(first + BLOCK, n_elements)
-                _quad_forces(first, last, position, velocity, element_nodes, shape_gradient,
-                             element_area, hourglass_vector, element_lame_lambda,
-                             element_shear_modulus, hourglass_stiffness, bulk_damping_beta,
-                             element_force, element_stress, element_strain_energy,
-                             element_damping_power, element_damping_energy, dt, record)
-                changed += _cie_forces(
-                    cie_block_start[b], cie_block_start[b + 1], step, position, velocity,
-                    cie_nodes, cie_weight, kn0, ks0, tensile_strength, cohesion,
-                    tan_friction_angle, fracture_energy_1, fracture_energy_2, mixed_law,
-                    mixed_exponent, cie_friction, cie_damping_beta, release_fraction,
-                    point_initiated, point_damage, point_dm0, point_teff0, point_dmf,
-                    point_dm_max, point_slip, point_traction, point_separation, point_released,
-                    cie_failure_step, cie_failure_mode, cie_released, cie_fracture_energy,
-                    cie_friction_energy, cie_elastic_energy, cie_damping_power,
-                    cie_damping_energy, dt, cie_pair_force, record)
-            for r in range(part_run_ptr[part], part_run_ptr[part + 1]):
-                _gathered_forces(node_runs[r, 0], node_runs[r, 1], node_elem_ptr,
-                                 node_elem_entry, flat_node_elem_four, node_cie_ptr,
-                                 node_cie_entry, own_corner, flat_node_cie_pair,
-                                 element_corners, cie_pair_forces, flat_internal_force)
+            visit = 0
+            while visit < n_workers:
+                part = take_item(schedule, 0, worker, visit, n_workers, n_parts)
+                if part < 0:
+                    visit += 1
+                    continue
+                for b in range(part_block_start[part], part_block_start[part + 1]):
+                    first = b * BLOCK
+                    last = min(first + BLOCK, n_elements)
+                    _quad_forces(first, last, position, velocity, element_nodes,
+                                 shape_gradient, element_area, hourglass_vector,
+                                 element_lame_lambda, element_shear_modulus,
+                                 hourglass_stiffness, bulk_damping_beta, element_force,
+                                 element_stress, element_strain_energy, element_damping_power,
+                                 element_damping_energy, dt, record)
+                    changed += _cie_forces(
+                        cie_block_start[b], cie_block_start[b + 1], step, position, velocity,
+                        cie_nodes, cie_weight, kn0, ks0, tensile_strength, cohesion,
+                        tan_friction_angle, fracture_energy_1, fracture_energy_2, mixed_law,
+                        mixed_exponent, cie_friction, cie_damping_beta, release_fraction,
+                        point_initiated, point_damage, point_dm0, point_teff0, point_dmf,
+                        point_dm_max, point_slip, point_traction, point_separation,
+                        point_released, cie_failure_step, cie_failure_mode, cie_released,
+                        cie_fracture_energy, cie_friction_energy, cie_elastic_energy,
+                        cie_damping_power, cie_damping_energy, dt, cie_pair_force, record)
+                for r in range(part_run_ptr[part], part_run_ptr[part + 1]):
+                    _gathered_forces(node_runs[r, 0], node_runs[r, 1], node_elem_ptr,
+                                     node_elem_entry, flat_node_elem_four, node_cie_ptr,
+                                     node_cie_entry, own_corner, flat_node_cie_pair,
+                                     element_corners, cie_pair_forces, flat_internal_force)
             n_changed += changed
         # The boundary nodes (about 1 % of the nodes, in runs of one or two; in parallel even
         # so: their corner forces come from other cores' parts, a cache miss each, and a
@@ -757,29 +793,39 @@ def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild, first_is_n
         any_contact = pair_count[0] > 0 or n_walls > 0
         # (a count computed apart: with the condition inside prange(), Numba runs it serially)
         n_contact_blocks = (n_contact + BLOCK - 1) // BLOCK if any_contact or had_contact else 0
-        for b in prange(n_contact_blocks):
-            first = b * BLOCK
-            last = min(first + BLOCK, n_contact)
-            _clear_contact_forces(first, last, contact_force)
-            if not any_contact:
-                continue
-            _segment_contacts(first, last, dt, position, contact_position,
-                              contact_velocity_previous, contact_mass, contact_tributary,
-                              contact_size, node_seg_ptr, node_seg_ends,
-                              pair_start, pair_seg, pair_segment, pair_seg_size, element_nodes,
-                              seg_fan_ptr, seg_fan, normal_penalty, tangential_penalty, friction,
-                              contact_damping, pair_ft_old, pair_ft_new, pair_force, pair_xi,
-                              pair_gap, pair_state, pair_energy, pair_dissipation,
-                              pair_dashpot_force)
-            _wall_contacts(first, last, dt, position, velocity, mass, contact_nodes,
-                           contact_tributary, contact_size, build_position, verlet_margin,
-                           wall_point, wall_normal, wall_velocity,
-                           wall_friction, normal_penalty, tangential_penalty, contact_damping,
-                           wall_ft_old, wall_ft_new, wall_node_force, wall_node_energy,
-                           wall_node_dissipation, wall_node_dashpot_force, wall_node_state)
-            _contact_node_bookkeeping(first, last, pair_start, pair_dissipation, pair_ft_old,
-                                      pair_ft_new, wall_node_state, wall_node_dissipation,
-                                      contact_dissipation)
+        # (drawn by the threads as they finish, as the parts above; without a block to do,
+        # no thread is started)
+        contact_workers = n_workers if n_contact_blocks > 0 else 0
+        reset_shares(schedule, 1, n_workers)
+        for worker in prange(contact_workers):
+            visit = 0
+            while visit < n_workers:
+                b = take_item(schedule, 1, worker, visit, n_workers, n_contact_blocks)
+                if b < 0:
+                    visit += 1
+                    continue
+                first = b * BLOCK
+                last = min(first + BLOCK, n_contact)
+                _clear_contact_forces(first, last, contact_force)
+                if not any_contact:
+                    continue
+                _segment_contacts(first, last, dt, position, contact_position,
+                                  contact_velocity_previous, contact_mass, contact_tributary,
+                                  contact_size, node_seg_ptr, node_seg_ends, pair_start,
+                                  pair_seg, pair_segment, pair_seg_size, element_nodes,
+                                  seg_fan_ptr, seg_fan, normal_penalty, tangential_penalty,
+                                  friction, contact_damping, pair_ft_old, pair_ft_new,
+                                  pair_force, pair_xi, pair_gap, pair_state, pair_energy,
+                                  pair_dissipation, pair_dashpot_force)
+                _wall_contacts(first, last, dt, position, velocity, mass, contact_nodes,
+                               contact_tributary, contact_size, build_position, verlet_margin,
+                               wall_point, wall_normal, wall_velocity, wall_friction,
+                               normal_penalty, tangential_penalty, contact_damping,
+                               wall_ft_old, wall_ft_new, wall_node_force, wall_node_energy,
+                               wall_node_dissipation, wall_node_dashpot_force, wall_node_state)
+                _contact_node_bookkeeping(first, last, pair_start, pair_dissipation,
+                                          pair_ft_old, pair_ft_new, wall_node_state,
+                                          wall_node_dissipation, contact_dissipation)
         _scatter_pair_forces(max(pair_count[0], 0), pair_node, pair_segment, pair_xi,
                              pair_state, pair_force, contact_force)
         for w in range(n_walls):
@@ -854,17 +900,29 @@ def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild, first_is_n
         else:
             # Without local damping every free dof gets the same update, and the supported
             # ones are set to their prescribed speed below.
-            for b in prange(n_node_blocks):
-                first = b * BLOCK
-                last = min(first + BLOCK, n_nodes)
-                _undamped_velocity_update(first, last, dt, flat_velocity,
-                                          flat_velocity_previous, mass, flat_applied_force,
-                                          has_applied_force, flat_internal_force, record)
-                if any_contact:
-                    _contact_velocity_update(contact_block_start[b], contact_block_start[b + 1],
-                                             dt, contact_nodes, contact_velocity_previous,
-                                             contact_force, velocity, contact_mass,
-                                             applied_force, has_applied_force, internal_force)
+            reset_shares(schedule, 3, n_workers)
+            for worker in prange(n_workers):
+                visit = 0
+                while visit < n_workers:
+                    item = take_item(schedule, 3, worker, visit, n_workers, n_node_items)
+                    if item < 0:
+                        visit += 1
+                        continue
+                    for b in range(item * NODE_ITEM_BLOCKS,
+                                   min(item * NODE_ITEM_BLOCKS + NODE_ITEM_BLOCKS,
+                                       n_node_blocks)):
+                        first = b * BLOCK
+                        last = min(first + BLOCK, n_nodes)
+                        _undamped_velocity_update(first, last, dt, flat_velocity,
+                                                  flat_velocity_previous, mass,
+                                                  flat_applied_force, has_applied_force,
+                                                  flat_internal_force, record)
+                        if any_contact:
+                            _contact_velocity_update(
+                                contact_block_start[b], contact_block_start[b + 1], dt,
+                                contact_nodes, contact_velocity_previous, contact_force,
+                                velocity, contact_mass, applied_force, has_applied_force,
+                                internal_force)
         for j in range(fixed_nodes.shape[0]):
             i = fixed_nodes[j]
             for d in range(2):
