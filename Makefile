@@ -6,6 +6,7 @@ VENV := .venv
 VENV_PYTHON := $(VENV)/bin/python
 INSTALLED := $(VENV)/.installed
 INSTALLED_DEV := $(VENV)/.installed-dev
+INSTALLED_BENCH := $(VENV)/.installed-bench
 
 .PHONY: run test bench lint clean
 
@@ -17,7 +18,9 @@ run: $(INSTALLED)
 test: $(INSTALLED)
 	$(VENV_PYTHON) -m pytest -q
 
-bench: $(INSTALLED)
+# With the optional peer code (the `bench` extra, Akantu) installed, so that the report has the
+# comparison; the benchmark says so and skips it where the wheel cannot be installed.
+bench: $(INSTALLED_BENCH)
 	$(VENV_PYTHON) -m fdem_core bench --report reports/benchmark.md
 
 lint: $(INSTALLED_DEV)
@@ -32,6 +35,10 @@ $(INSTALLED): pyproject.toml
 $(INSTALLED_DEV): $(INSTALLED)
 	$(VENV_PYTHON) -m pip install -e '.[dev]'
 	touch $@
+
+$(INSTALLED_BENCH): $(INSTALLED)
+	if $(VENV_PYTHON) -m pip install -e '.[bench]'; then touch $@; else \
+	  echo "the bench extra (akantu) could not be installed: the benchmark skips Akantu"; fi
 
 # Generated outputs only; .venv stays (remove it by hand to rebuild the environment).
 clean:
