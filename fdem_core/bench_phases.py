@@ -82,11 +82,10 @@ def _element_loop_phase(repeats, n_workers, with_cie, with_gather, step, positio
         reset_shares(schedule, 0, n_workers)
         for worker in prange(n_workers):
             visit = 0
-            while visit < n_workers:
-                part = take_item(schedule, 0, worker, visit, n_workers, n_parts)
+            while True:
+                part, visit = take_item(schedule, 0, worker, visit, n_workers, n_parts)
                 if part < 0:
-                    visit += 1
-                    continue
+                    break
                 for b in range(part_block_start[part], part_block_start[part + 1]):
                     first = b * BLOCK
                     last = min(first + BLOCK, n_elements)
@@ -139,11 +138,10 @@ def _narrow_phase(repeats, n_workers, dt, position, velocity, mass, contact_node
         reset_shares(schedule, 0, n_workers)
         for worker in prange(n_workers):
             visit = 0
-            while visit < n_workers:
-                b = take_item(schedule, 0, worker, visit, n_workers, n_blocks)
+            while True:
+                b, visit = take_item(schedule, 0, worker, visit, n_workers, n_blocks)
                 if b < 0:
-                    visit += 1
-                    continue
+                    break
                 first = b * BLOCK
                 last = min(first + BLOCK, n_contact)
                 _segment_contacts(first, last, dt, position, contact_position,
@@ -213,11 +211,10 @@ def _integration_phase(repeats, n_workers, dt, position, velocity, mass, contact
         reset_shares(schedule, 0, n_workers)
         for worker in prange(n_workers):
             visit = 0
-            while visit < n_workers:
-                item = take_item(schedule, 0, worker, visit, n_workers, n_items)
+            while True:
+                item, visit = take_item(schedule, 0, worker, visit, n_workers, n_items)
                 if item < 0:
-                    visit += 1
-                    continue
+                    break
                 for b in range(item * NODE_ITEM_BLOCKS,
                                min(item * NODE_ITEM_BLOCKS + NODE_ITEM_BLOCKS, n_blocks)):
                     for i in range(b * BLOCK, min(b * BLOCK + BLOCK, n_nodes)):
@@ -231,11 +228,10 @@ def _integration_phase(repeats, n_workers, dt, position, velocity, mass, contact
         reset_shares(schedule, 1, n_workers)
         for worker in prange(n_workers):
             visit = 0
-            while visit < n_workers:
-                item = take_item(schedule, 1, worker, visit, n_workers, n_items)
+            while True:
+                item, visit = take_item(schedule, 1, worker, visit, n_workers, n_items)
                 if item < 0:
-                    visit += 1
-                    continue
+                    break
                 for b in range(item * NODE_ITEM_BLOCKS,
                                min(item * NODE_ITEM_BLOCKS + NODE_ITEM_BLOCKS, n_blocks)):
                     first = b * BLOCK

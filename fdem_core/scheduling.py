@@ -74,7 +74,7 @@ def reset_shares(counters, loop, n_workers):
 
 @njit(cache=True, inline="always")
 def take_item(counters, loop, worker, visit, n_workers, n_items):
-    """The next item for ``worker`` from share ``(worker + visit) % n_workers``, or -1.
+    """The next item for ``worker``: from its own share, else from the others' backs.
 
     Parameters
     ----------
@@ -85,26 +85,31 @@ def take_item(counters, loop, worker, visit, n_workers, n_items):
     worker : int
         The calling worker (``0 <= worker < n_workers``): the iteration of ``prange(n_workers)``.
     visit : int
-        0 draws from the worker's own share (front to back); ``v > 0`` from the share ``v``
-        workers on (back to front).
+        The share to draw from first, as an offset from the worker's own: 0 at the start of
+        the loop, then the ``visit`` this function returned last. The own share (0) is drawn
+        from front to back, the share ``v > 0`` workers on from back to front; an exhausted
+        share is left for the next.
     n_workers, n_items : int
         Workers of the loop, and items ``0 <= item < n_items`` to do; share ``s`` holds items
         ``s * n_items // n_workers`` to ``(s + 1) * n_items // n_workers - 1``.
 
     Returns
     -------
-    int
-        An item no other draw returns, or -1 if the share is exhausted (then go on to
-        ``visit + 1``; after ``visit = n_workers - 1`` every item has been handed out).
+    item : int
+        An item no other draw returns, or -1 once every share is exhausted.
+    visit : int
+        The share the item came from, to pass to the next call.
     """
-    share = (worker + visit) % n_workers
-    first = share * n_items // n_workers
-    size = (share + 1) * n_items // n_workers - first
-    own = visit == 0
-    before = fetch_add(counters, (loop * n_workers + share) * COUNTER_STRIDE,
-                       _FRONT if own else _BACK)
-    front = before & _LOW
-    back = before >> 32
-    if front + back >= size:
-        return -1
-    return first + front if own else first + size - 1 - back
+    while visit < n_workers:
+        share = (worker + visit) % n_workers
+        first = share * n_items // n_workers
+        size = (share + 1) * n_items // n_workers - first
+        own = visit == 0
+        before = fetch_add(counters, (loop * n_workers + share) * COUNTER_STRIDE,
+                           _FRONT if own else _BACK)
+        front = before & _LOW
+        back = before >> 32
+        if front + back < size:
+            return (first + front if own else first + size - 1 - back), visit
+        visit += 1
+    return -1, visit

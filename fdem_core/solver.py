@@ -18,10 +18,12 @@ Central-difference integration with lumped masses. One step ``n`` of :func:`_adv
 5. external work of walls, applied loads and supports (trapezoidal rule);
 6. ``v_{n+1/2} = v_{n-1/2} + dt (f_ext + f_contact - f_int) / m``; supports and servo walls.
 
-The two costliest loops, the element parts of 3 and the contact-node blocks of 4, hand their
-items to the threads as they ask for them (:mod:`fdem_core.scheduling`), not in equal shares
-fixed in advance: on a shared machine one core is often slowed for a while, and a loop lasts
-as long as its slowest thread.
+The loops that take the time (the node moves of 1, the element parts of 3, the contact-node
+blocks of 4, the velocity update of 6 without local damping) give each thread an equal share
+and let a thread that is done take the items left at the end of another's share
+(:mod:`fdem_core.scheduling`): on a shared machine one core is often slowed for a while, and
+a loop lasts as long as its slowest thread. The other parallel loops (boundary gather, wall
+forces per node, dashpot works, the local-damping update) are cheap and dealt out statically.
 
 After a call the arrays hold ``x_n``, ``v_{n+1/2}`` and ``v_{n-1/2}`` (``velocity_previous``), and
 every stored energy is evaluated at ``x_n``; :func:`_ledger` turns them into the energy ledger.
@@ -55,9 +57,9 @@ STATUS_NOT_FINITE = 3
 #: loop over a block themselves: a call per item, with tens of array arguments whose structures
 #: are copied and reference-counted at every call, cost more than the item's arithmetic.
 BLOCK = 256
-#: Node blocks per work item of the node loops (the move, the velocity update), drawn by the
-#: threads one by one (:mod:`fdem_core.scheduling`): a node block is too little work for an
-#: atomic draw (1024 nodes per item, about 1 us of moving them).
+#: Node blocks per work item of the node loops (the move, the velocity update), each drawn
+#: with an atomic add (:mod:`fdem_core.scheduling`): one block is little work for a draw
+#: (1024 nodes per item, about 1 us of moving them).
 NODE_ITEM_BLOCKS = 4
 
 # Ledger slots (J/m), see DESIGN §3 "Energy ledger".
@@ -606,7 +608,7 @@ def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild, first_is_n
              local_damping, node_local_damping_energy, work_accumulator):
     """Advance the model by up to ``n_steps`` steps; see the module docstring.
 
-    ``n_workers`` is the number of threads the two dynamically scheduled loops start
+    ``n_workers`` is the number of shares of the loops scheduled by :mod:`fdem_core.scheduling`
     (``numba.get_num_threads()`` of the caller; it changes only the speed).
 
     Returns
@@ -672,11 +674,10 @@ def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild, first_is_n
             for worker in prange(n_workers):
                 worker_moved = 0
                 visit = 0
-                while visit < n_workers:
-                    item = take_item(schedule, 2, worker, visit, n_workers, n_node_items)
+                while True:
+                    item, visit = take_item(schedule, 2, worker, visit, n_workers, n_node_items)
                     if item < 0:
-                        visit += 1
-                        continue
+                        break
                     for b in range(item * NODE_ITEM_BLOCKS,
                                    min(item * NODE_ITEM_BLOCKS + NODE_ITEM_BLOCKS,
                                        n_node_blocks)):
@@ -737,8 +738,8 @@ def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild, first_is_n
                 build_position[i, 1] = position[contact_nodes[i], 1]
         # 3. Internal forces: per part (gather_parts), its element blocks, each followed by
         # its CIEs, then the gather of the part's interior nodes while their corner forces
-        # are in cache; then the boundary nodes. The threads draw the parts as they finish
-        # (fdem_core.scheduling): one slowed by the machine does fewer of them.
+        # are in cache; then the boundary nodes. Each thread does its share of the parts, then
+        # helps with the others' (fdem_core.scheduling).
         n_changed = 0
         record = k == n_steps - 1
         reset_shares(schedule, 0, n_workers)
@@ -747,11 +748,10 @@ def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild, first_is_n
             # contact surfaces)
             changed = 0
             visit = 0
-            while visit < n_workers:
-                part = take_item(schedule, 0, worker, visit, n_workers, n_parts)
+            while True:
+                part, visit = take_item(schedule, 0, worker, visit, n_workers, n_parts)
                 if part < 0:
-                    visit += 1
-                    continue
+                    break
                 for b in range(part_block_start[part], part_block_start[part + 1]):
                     first = b * BLOCK
                     last = min(first + BLOCK, n_elements)
@@ -793,17 +793,15 @@ def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild, first_is_n
         any_contact = pair_count[0] > 0 or n_walls > 0
         # (a count computed apart: with the condition inside prange(), Numba runs it serially)
         n_contact_blocks = (n_contact + BLOCK - 1) // BLOCK if any_contact or had_contact else 0
-        # (drawn by the threads as they finish, as the parts above; without a block to do,
-        # no thread is started)
+        # (scheduled as the parts above; without a block to do, no thread is started)
         contact_workers = n_workers if n_contact_blocks > 0 else 0
         reset_shares(schedule, 1, n_workers)
         for worker in prange(contact_workers):
             visit = 0
-            while visit < n_workers:
-                b = take_item(schedule, 1, worker, visit, n_workers, n_contact_blocks)
+            while True:
+                b, visit = take_item(schedule, 1, worker, visit, n_workers, n_contact_blocks)
                 if b < 0:
-                    visit += 1
-                    continue
+                    break
                 first = b * BLOCK
                 last = min(first + BLOCK, n_contact)
                 _clear_contact_forces(first, last, contact_force)
@@ -903,11 +901,10 @@ def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild, first_is_n
             reset_shares(schedule, 3, n_workers)
             for worker in prange(n_workers):
                 visit = 0
-                while visit < n_workers:
-                    item = take_item(schedule, 3, worker, visit, n_workers, n_node_items)
+                while True:
+                    item, visit = take_item(schedule, 3, worker, visit, n_workers, n_node_items)
                     if item < 0:
-                        visit += 1
-                        continue
+                        break
                     for b in range(item * NODE_ITEM_BLOCKS,
                                    min(item * NODE_ITEM_BLOCKS + NODE_ITEM_BLOCKS,
                                        n_node_blocks)):

@@ -25,7 +25,8 @@ def test_fetch_add_returns_the_value_before_and_adds():
 def _draws_in_order(order, n_workers, n_items):
     """Serial emulation of the workers: ``order[k]`` is the worker making the k-th draw (a
     worker already done is skipped). Returns, per item, the worker that got it (-1 none) and
-    the draw number; and per worker whether it had finished."""
+    the draw number, the items handed out twice, and each worker's last ``visit`` (
+    ``n_workers`` once it found every share exhausted)."""
     counters = np.zeros(2 * n_workers * COUNTER_STRIDE, dtype=np.int64)
     reset_shares(counters, 1, n_workers)
     visit = np.zeros(n_workers, dtype=np.int64)
@@ -34,16 +35,15 @@ def _draws_in_order(order, n_workers, n_items):
     duplicates = 0
     for k in range(order.shape[0]):
         worker = order[k]
-        while visit[worker] < n_workers:
-            item = take_item(counters, 1, worker, visit[worker], n_workers, n_items)
-            if item < 0:
-                visit[worker] += 1
-                continue
-            if taker[item] >= 0:
-                duplicates += 1
-            taker[item] = worker
-            taken_at[item] = k
-            break
+        if visit[worker] >= n_workers:
+            continue  # done
+        item, visit[worker] = take_item(counters, 1, worker, visit[worker], n_workers, n_items)
+        if item < 0:
+            continue
+        if taker[item] >= 0:
+            duplicates += 1
+        taker[item] = worker
+        taken_at[item] = k
     return taker, taken_at, duplicates, visit
 
 
@@ -100,11 +100,10 @@ def _parallel_counts(n_workers, n_items, rounds):
         reset_shares(counters, 0, n_workers)
         for worker in prange(n_workers):
             visit = 0
-            while visit < n_workers:
-                item = take_item(counters, 0, worker, visit, n_workers, n_items)
+            while True:
+                item, visit = take_item(counters, 0, worker, visit, n_workers, n_items)
                 if item < 0:
-                    visit += 1
-                    continue
+                    break
                 # a little uneven work, so that the threads run out at different times
                 s = 0.0
                 for j in range(50 * (item % 5)):
