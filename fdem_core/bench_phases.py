@@ -19,8 +19,10 @@ that is the driver's loop for that phase (same kernels, same ``prange`` and sche
 * ``contact_narrow``: node-to-segment and node-to-wall forces of the current pair list;
 * ``contact_broad``: one rebuild of the Verlet pair list (cell grid);
 * ``contact_bookkeeping``: what the contact step does around those kernels: clearing the
-  contact nodes' forces, their dissipation sums and pair-history copies, the (serial) scatter
-  of the pair forces, the wall forces per node and the (serial) wall totals;
+  contact nodes' forces, their dissipation sums and pair-history copies (in the driver, in the
+  scheduled loop of the kernels; timed here in a plain ``prange`` over the contact blocks),
+  the (serial) scatter of the pair forces, the wall forces per node and the (serial) wall
+  totals;
 * ``contact_dashpot``: the dashpot works of the contacts over the second half-step;
 * ``integration``: the node moves and the velocity update (without local damping, as in the
   benchmark's cases; with it the driver runs a slower loop with a branch per dof).

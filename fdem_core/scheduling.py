@@ -9,12 +9,15 @@ element loop busy 64 ns per quad-step and the other 47, the loop lasting the 64.
 
 Handing out the items one by one from a shared counter (OpenMP's ``schedule(dynamic)``)
 balances the threads, but then they work side by side on neighbouring items instead of each on
-its own long run of memory: on a quiet machine that cost 2-6 % in the element and contact loops.
+its own long run of memory: on a quiet machine that cost 2-20 % per loop (the element parts,
+the contact blocks, the node loops), 3-9 % of the step (biaxial, 1e5 quads, 2 threads).
 
 So each thread (*worker*) first takes the items of its own share from the front, one at a time,
 and once it is out of them takes the items of the other shares from their back, until every
 share is exhausted. On a quiet machine the threads do their own shares, as a static schedule
 does, and only the last few items move; a slowed thread's share is finished by the others.
+(With Numba's TBB layer the iterations of ``prange(n_workers)`` are themselves handed to the
+threads as they come; the shares still hold, only not one per thread for certain.)
 
 A share's state is one int64 counter: the items taken from the front in its low 32 bits, those
 taken from the back in its high 32 bits. Every draw adds one to either half with a single atomic

@@ -82,6 +82,13 @@ class SimulationError(RuntimeError):
     """The run cannot go on (non-finite state, ...); the message names step and quantity."""
 
 
+def _scheduling_workers() -> int:
+    """Shares of the driver's scheduled loops (:mod:`fdem_core.scheduling`): one per thread
+    of the current Numba setting. (Any count gives the same results; the tests run more
+    shares than threads, so that whole shares are taken by other workers.)"""
+    return numba.get_num_threads()
+
+
 def _check_body_material(body_material, n_bodies: int) -> dict:
     """Validate ``body_material`` (body id -> Material) and return it as a plain dict."""
     if body_material is None:
@@ -870,7 +877,7 @@ class Simulation:
         while n_steps > 0:
             status, done, needed = _solver._advance(
                 n_steps, self.step + (1 if first_is_new else 0), self.dt, skip_first_move,
-                force_rebuild, first_is_new, numba.get_num_threads(),
+                force_rebuild, first_is_new, _scheduling_workers(),
                 self.position, self.velocity, self.velocity_previous, self.mass, self.fixed,
                 self.prescribed_velocity, fixed_nodes, self.applied_force, has_applied,
                 self._reaction_previous, self._node_elem_ptr, self._node_elem_entry,

@@ -22,8 +22,9 @@ The loops that take the time (the node moves of 1, the element parts of 3, the c
 blocks of 4, the velocity update of 6 without local damping) give each thread an equal share
 and let a thread that is done take the items left at the end of another's share
 (:mod:`fdem_core.scheduling`): on a shared machine one core is often slowed for a while, and
-a loop lasts as long as its slowest thread. The other parallel loops (boundary gather, wall
-forces per node, dashpot works, the local-damping update) are cheap and dealt out statically.
+a loop lasts as long as its slowest thread. The other parallel loops are dealt out statically:
+the boundary gather, the wall forces per node and the dashpot works (a few percent of a step),
+and the velocity update with local damping (a loop of its own, per node, with a branch per dof).
 
 After a call the arrays hold ``x_n``, ``v_{n+1/2}`` and ``v_{n-1/2}`` (``velocity_previous``), and
 every stored energy is evaluated at ``x_n``; :func:`_ledger` turns them into the energy ledger.
@@ -219,7 +220,10 @@ def gather_parts(node_elem_ptr, node_elem_entry, node_cie_ptr, node_cie_entry, c
         Number of bulk elements.
     threads : int
         The part count is made a multiple of this (the most threads the driver may use), so
-        that the threads get the same number of parts, which differ by one block at most.
+        that the threads' shares of the loop (:mod:`fdem_core.scheduling`, one share per
+        thread) hold the same number of parts, which differ by one block at most, when the
+        driver runs on this many threads (on fewer, the shares differ by a part at most, and a
+        thread done early takes parts of the others').
     part_blocks : int
         Most blocks per part.
     block : int
@@ -643,6 +647,7 @@ def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild, first_is_n
     flat_node_elem_four = node_elem_four.reshape(-1)
     n_node_blocks = (n_nodes + BLOCK - 1) // BLOCK
     n_node_items = (n_node_blocks + NODE_ITEM_BLOCKS - 1) // NODE_ITEM_BLOCKS
+    n_workers = max(1, n_workers)  # (none would skip every scheduled loop)
     # The share counters of the loops scheduled by fdem_core.scheduling: element parts (0),
     # contact-node blocks (1), node items of the move (2) and of the velocity update (3).
     schedule = np.zeros(4 * n_workers * COUNTER_STRIDE, dtype=np.int64)

@@ -119,3 +119,21 @@ def test_parallel_workers_take_every_item_once(n_workers):
     for n_items in (0, 1, 5, 257):
         count = _parallel_counts(n_workers, n_items, rounds)
         assert np.all(count == rounds), (n_workers, n_items, numba.get_num_threads())
+
+
+@njit(parallel=True)
+def _hammer(counter, n_workers, adds, seen):
+    for worker in prange(n_workers):
+        for k in range(adds):
+            seen[worker * adds + k] = fetch_add(counter, 0, 1)
+
+
+def test_fetch_add_hands_out_each_value_once_when_threads_race():
+    # Every worker adds to the same counter at once and keeps the values it got: they must be
+    # 0, 1, 2, ... each once (a plain load-add-store, run this way, gave duplicates).
+    workers, adds = 2 * numba.get_num_threads(), 100_000
+    counter = np.zeros(1, dtype=np.int64)
+    seen = np.full(workers * adds, -1, dtype=np.int64)
+    _hammer(counter, workers, adds, seen)
+    assert counter[0] == workers * adds
+    np.testing.assert_array_equal(np.sort(seen), np.arange(workers * adds))

@@ -494,10 +494,17 @@ def test_lumped_mass_equals_density_times_area():
 
 _CRUSH_SCRIPT = """
 import hashlib
+import os
 import numba
 import numpy as np
+import fdem_core.simulation
 from fdem_core import (CohesiveParameters, ContactParameters, Material, Simulation,
                        insert_cohesive_elements, make_mesh, mesh_disc)
+
+if os.environ.get("FDEM_TEST_WORKERS"):
+    # more shares of the scheduled loops than threads: whole shares are taken by other workers
+    workers = int(os.environ["FDEM_TEST_WORKERS"])
+    fdem_core.simulation._scheduling_workers = lambda: workers
 
 def crush():
     nodes, quads = mesh_disc(0.01, 0.001)
@@ -528,10 +535,15 @@ print(numba.get_num_threads(), first[0], second[0], *first[1:])
 @pytest.mark.slow
 def test_results_are_bit_identical_for_any_thread_count():
     """A crushing run (contact, damage, failures, released CIEs) gives the same bits with 1 and
-    2 Numba threads, and twice in a row."""
+    2 Numba threads, and twice in a row; and with more shares of the scheduled loops than
+    threads (fdem_core.scheduling), so that workers do other workers' whole shares, back to
+    front (3 shares on 1 thread: the one thread does them all)."""
     results = {}
-    for threads in (1, 2):
+    for threads, workers in ((1, None), (2, None), (1, 3), (2, 5)):
         env = dict(os.environ, NUMBA_NUM_THREADS=str(threads))
+        env.pop("FDEM_TEST_WORKERS", None)
+        if workers is not None:
+            env["FDEM_TEST_WORKERS"] = str(workers)
         env["PYTHONPATH"] = os.pathsep.join(
             [str(REPO_ROOT)] + [p for p in [os.environ.get("PYTHONPATH")] if p])
         out = subprocess.run([sys.executable, "-c", _CRUSH_SCRIPT], env=env, cwd=REPO_ROOT,
@@ -543,6 +555,6 @@ def test_results_are_bit_identical_for_any_thread_count():
         assert got_threads == threads
         assert first == second  # the same run twice
         assert contacts > 0 and damaged > 10 and failed > 0 and released > 0
-        results[threads] = first
-    assert results[1] == results[2]
+        results[threads, workers] = first
+    assert len(set(results.values())) == 1, results
     assert hashlib.sha256(b"").hexdigest() not in results.values()
