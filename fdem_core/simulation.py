@@ -120,11 +120,12 @@ def _incidence(items_nodes: np.ndarray, n_nodes: int):
     return ptr, order.astype(np.int64)
 
 
-def _first_entries(ptr: np.ndarray, entry: np.ndarray, width: int) -> np.ndarray:
+def _first_entries(ptr: np.ndarray, entry: np.ndarray, width: int, fill: int = 0,
+                   dtype=np.int64) -> np.ndarray:
     """The first ``width`` entries of each node of the CSR map of :func:`_incidence`, in their
-    order, as a (n_nodes, width) int64 table with 0 in the unused slots."""
+    order, as a (n_nodes, width) table of ``dtype`` with ``fill`` in the unused slots."""
     count = np.diff(ptr)
-    table = np.zeros((len(count), width), dtype=np.int64)
+    table = np.full((len(count), width), fill, dtype=dtype)
     slot = np.arange(len(entry)) - np.repeat(ptr[:-1], count)
     kept = slot < width
     table[np.repeat(np.arange(len(count)), count)[kept], slot[kept]] = entry[kept]
@@ -155,10 +156,7 @@ def _two_slot_incidence(ptr: np.ndarray, entry: np.ndarray):
     count = np.diff(ptr)
     if len(count) and (count.max() > 2 or entry.max(initial=0) > np.iinfo(np.int32).max):
         return np.zeros((0, 2), dtype=np.int32)
-    table = np.full((len(count), 2), -1, dtype=np.int32)
-    slot = np.arange(len(entry)) - np.repeat(ptr[:-1], count)
-    table[np.repeat(np.arange(len(count)), count), slot] = entry
-    return table
+    return _first_entries(ptr, entry, 2, fill=-1, dtype=np.int32)
 
 
 def _segment_fans(mesh: Mesh, seg_nodes: np.ndarray, seg_element: np.ndarray):
@@ -366,6 +364,9 @@ class Simulation:
         self._wall_work = np.zeros(0)
         self._work_accumulator = np.zeros(2)  # [applied loads, supports]
 
+        # No contact node yet: the refresh makes the contact-node tables.
+        self._contact_force = np.zeros((0, 2))
+        self._contact_dissipation = np.zeros((0, 2))
         self._refresh_contact_surfaces()
 
         # Time step and damping.
@@ -459,11 +460,11 @@ class Simulation:
         # The contact force (N/m) of each contact node, in contact-node rows (no other node
         # gets any); a node that stays on the list keeps its force, one taken off loses it.
         # The dissipation summed at each node moves to its new row, or off the list.
-        old_force = getattr(self, "_contact_force", np.zeros((0, 2)))
+        old_force = self._contact_force
         self._contact_force = np.zeros((k, 2))
         self._contact_force[stays] = old_force[source[stays]]
         off_list = self._off_list_contact_dissipation
-        off_list[old_nodes] = getattr(self, "_contact_dissipation", np.zeros((0, 2)))
+        off_list[old_nodes] = self._contact_dissipation
         self._contact_dissipation = off_list[self._contact_nodes]
         off_list[self._contact_nodes] = 0.0
         # What the contact kernels read of each contact node, in contact-node order (read in

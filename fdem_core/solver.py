@@ -456,6 +456,14 @@ def _contact_velocity_update(first, last, dt, contact_nodes, contact_velocity_pr
 
 
 @njit(cache=True, inline="always")
+def _node_contact_force(contact_index, contact_force, node, d):
+    """Contact force (N/m) on ``node`` in direction ``d``, read from its contact-node row;
+    zero for a node off the contact list (``contact_index`` -1)."""
+    row = contact_index[node]
+    return contact_force[row, d] if row >= 0 else 0.0
+
+
+@njit(cache=True, inline="always")
 def _clear_contact_forces(first, last, contact_force):
     """Zero the contact force (N/m) of contact nodes ``first <= i < last`` (rows of the
     (n_contact, 2) table): the only nodes a contact acts on (slaves, ends of active segments,
@@ -874,9 +882,7 @@ def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild, first_is_n
                 for d in range(2):
                     # (the applied loads are read only if there are any: 16 bytes per node;
                     # the same force, but for the sign of an exact zero)
-                    # (the contact force of a node off the contact list is zero)
-                    row = contact_index[i]
-                    contact = contact_force[row, d] if row >= 0 else 0.0
+                    contact = _node_contact_force(contact_index, contact_force, i, d)
                     if has_applied_force:
                         force = applied_force[i, d] + contact - internal_force[i, d]
                     else:
@@ -930,8 +936,7 @@ def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild, first_is_n
             for d in range(2):
                 if fixed[i, d]:
                     velocity[i, d] = prescribed_velocity[i, d]
-                    row = contact_index[i]
-                    contact = contact_force[row, d] if row >= 0 else 0.0
+                    contact = _node_contact_force(contact_index, contact_force, i, d)
                     force = applied_force[i, d] + contact - internal_force[i, d]
                     reaction = mass[i] * (velocity[i, d] - velocity_previous[i, d]) / dt - force
                     if k > 0 or first_is_new:
