@@ -362,6 +362,8 @@ class Simulation:
         self._wall_force = np.zeros((0, 2))
         self._wall_force_previous = np.zeros((0, 2))
         self._wall_work = np.zeros(0)
+        # Impulse (N s/m) of the particles on each wall since the start, shape (n_walls, 2).
+        self._wall_impulse = np.zeros((0, 2))
         self._work_accumulator = np.zeros(2)  # [applied loads, supports]
 
         # No contact node yet: the refresh makes the contact-node tables.
@@ -631,6 +633,7 @@ class Simulation:
         self._wall_force = np.vstack([self._wall_force, np.zeros(2)])
         self._wall_force_previous = np.vstack([self._wall_force_previous, np.zeros(2)])
         self._wall_work = np.append(self._wall_work, 0.0)
+        self._wall_impulse = np.vstack([self._wall_impulse, np.zeros(2)])
         k = len(self._contact_nodes)
         self._wall_ft_old = np.concatenate([self._wall_ft_old, np.zeros((k, 1, 2))], axis=1)
         self._wall_ft_new = np.zeros_like(self._wall_ft_old)
@@ -735,6 +738,18 @@ class Simulation:
                      / self.node_size[nodes] * length[touching])
         dashpot = 2.0 * self.contact.damping_ratio * np.sqrt(stiffness * self.mass[nodes])
         return float(stiffness.sum()), float(dashpot.sum())
+
+    @property
+    def wall_impulse(self) -> np.ndarray:
+        """Impulse (N s/m) the particles have exerted on each wall since the start, shape
+        (n_walls, 2); a new array.
+
+        The time integral of :meth:`wall_force`, accumulated in every step of :meth:`run` on
+        the trapezoid of the forces at the start and the end of the step (as the walls' work
+        is): its change between two steps, over the time between them, is the exact mean
+        force the wall carried in that interval, without sampling it every step.
+        """
+        return self._wall_impulse.copy()
 
     def wall_normal_force(self, wall: int) -> float:
         """Compressive normal force (N/m) carried by ``wall``."""
@@ -926,7 +941,7 @@ class Simulation:
                 self._wall_force_previous, self._wall_ft_old, self._wall_ft_new,
                 self._wall_node_force, self._wall_node_energy, self._wall_node_dissipation,
                 self._wall_node_dashpot_force, self._wall_node_state, self._wall_work,
-                self.local_damping,
+                self._wall_impulse, self.local_damping,
                 self._node_local_damping_energy,
                 self._work_accumulator)
             self.step += done if first_is_new else max(done - 1, 0)

@@ -616,7 +616,7 @@ def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild, first_is_n
              wall_target_force, wall_gain, wall_max_speed, wall_friction,
              wall_force, wall_force_previous, wall_ft_old, wall_ft_new, wall_node_force,
              wall_node_energy, wall_node_dissipation, wall_node_dashpot_force,
-             wall_node_state, wall_work,
+             wall_node_state, wall_work, wall_impulse,
              local_damping, node_local_damping_energy, work_accumulator):
     """Advance the model by up to ``n_steps`` steps; see the module docstring.
 
@@ -860,6 +860,11 @@ def _advance(n_steps, step_start, dt, skip_first_move, force_rebuild, first_is_n
                     dw -= 0.5 * (wall_force[w, d] + wall_force_previous[w, d]) \
                         * wall_displacement_step[w, d]
                 wall_work[w] += dw
+                # The impulse (N s/m) the particles exert on each wall, on the same trapezoid:
+                # its change over an interval over the interval is the exact mean wall force.
+                for d in range(2):
+                    wall_impulse[w, d] += 0.5 * (wall_force[w, d] + wall_force_previous[w, d]) \
+                        * dt
             if has_applied_force:
                 dw = 0.0
                 for i in range(n_nodes):
