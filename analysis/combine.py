@@ -45,7 +45,19 @@ SUMMARY_VARIABLES = {
     "marsal_breakage": ("1", "Marsal's breakage Bg (fraction, area-based)"),
     "einav_breakage": ("1", "Einav's relative breakage Br* (2D, area-based, fractal ultimate "
                             "grading)"),
+    "quasi_static": ("1", "1 where the run met the quasi-static criterion of the biaxial test "
+                          "(biaxial.quasi_static_kinetic_ratio, "
+                          "biaxial.quasi_static_unbalanced_ratio), 0 where not; NaN for a run "
+                          "file written without the check"),
+    "median_kinetic_energy_ratio": ("1", "median kinetic over stored elastic energy of the "
+                                         "records past the platen's ramp"),
+    "median_unbalanced_force_ratio": ("1", "median unbalanced-force ratio of the records past "
+                                           "the platen's ramp"),
 }
+
+# Summary variables copied from the run file's global attributes (written by run_biaxial).
+_RUN_ATTRIBUTES = ("quasi_static", "median_kinetic_energy_ratio",
+                   "median_unbalanced_force_ratio")
 
 # Records that are not interpolated onto the grid: the grid itself and the step counter.
 _NOT_INTERPOLATED = ("axial_strain", "step")
@@ -81,7 +93,14 @@ def run_summary(ds: xr.Dataset, config: Mapping) -> dict:
     records = {name: ds[name].values for name in
                ("axial_strain", "deviatoric_stress", "mobilized_friction_angle",
                 "volumetric_strain", "void_ratio")}
-    summary = run_metrics(records, analysis["residual_window"], analysis["dilatancy_window"])
+    summary = run_metrics(records, analysis["residual_window"], analysis["dilatancy_window"],
+                          peak_window=analysis["peak_window"],
+                          residual_dilatancy_tolerance=analysis["residual_dilatancy_tolerance"])
+    for name in _RUN_ATTRIBUTES:
+        # Older run files lack the quasi-static check: NaN says "not checked", not "failed".
+        value = ds.attrs.get(name)
+        summary[name] = float("nan") if value is None else (
+            int(value) if name == "quasi_static" else float(value))
     n_cie = ds.sizes.get("cie", 0)
     summary["final_broken_cie_fraction"] = (float(ds["broken_cie"].values[-1]) / n_cie
                                             if n_cie else 0.0)

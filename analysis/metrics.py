@@ -14,7 +14,8 @@ import numpy as np
 import pandas as pd
 
 __all__ = ["METRIC_UNITS", "REPLICATE_KEYS", "dilatancy_angle", "max_dilatancy_angle", "peak",
-           "replicate_statistics", "residual_mean", "run_metrics", "secant_modulus_50"]
+           "replicate_statistics", "residual_dilatancy_angle", "residual_mean", "run_metrics",
+           "secant_modulus_50", "windowed_mean_max"]
 
 
 def _series(values, name: str) -> np.ndarray:
@@ -34,17 +35,81 @@ def _strain_and(axial_strain, values, name: str) -> tuple[np.ndarray, np.ndarray
     return strain, series
 
 
-def peak(axial_strain, deviatoric_stress) -> tuple[float, float]:
-    """The largest deviatoric stress and the axial strain where it is first reached.
+def _check_window(window, name: str, allow_zero: bool = False) -> float:
+    if not isinstance(window, (int, float, np.floating, np.integer)) or isinstance(window, bool):
+        raise ValueError(f"{name} must be an axial strain (a number), got {window!r}")
+    if not (math.isfinite(window) and (window >= 0 if allow_zero else window > 0)):
+        raise ValueError(f"{name} must be a finite axial strain {'>=' if allow_zero else '>'} 0,"
+                         f" got {window}")
+    return float(window)
+
+
+def _cumulative(strain: np.ndarray, series: np.ndarray, at: np.ndarray) -> np.ndarray:
+    """Trapezoidal integral of the piecewise-linear ``series`` from ``strain[0]`` to ``at``."""
+    total = np.concatenate([[0.0], np.cumsum(0.5 * (series[1:] + series[:-1]) * np.diff(strain))])
+    i = np.clip(np.searchsorted(strain, at, side="right") - 1, 0, strain.size - 1)
+    value_at = np.interp(at, strain, series)
+    return total[i] + 0.5 * (series[i] + value_at) * (at - strain[i])
+
+
+def windowed_mean_max(axial_strain, values, window: float) -> tuple[float, float]:
+    """Largest moving mean of ``values`` over ``window`` of axial strain, and its middle.
+
+    Each mean is the trapezoidal integral of the series (linear between records) over
+    ``[e, e + window]`` divided by ``window``, as in :func:`residual_mean`; the windows tried
+    are those inside the records that start or end at a record (the mean of a series linear
+    between records is largest at such a window but within a fraction of the record spacing).
+    A series spanning less than the window is averaged whole. Records with a NaN value are
+    left out. ``window = 0`` is the largest single record and its strain.
+
+    Returns
+    -------
+    (largest_mean, axial_strain) : tuple of float
+        The units of ``values``, and the axial strain at the middle of that window (the
+        first such window if several tie).
+    """
+    window = _check_window(window, "window", allow_zero=True)
+    strain, series = _strain_and(axial_strain, values, "values")
+    keep = ~np.isnan(series)
+    if not keep.any():
+        raise ValueError("values: every value is NaN")
+    strain, series = strain[keep], series[keep]
+    if window == 0:
+        index = int(np.argmax(series))
+        return float(series[index]), float(strain[index])
+    if strain[-1] - strain[0] <= window:
+        if strain[-1] == strain[0]:
+            return float(np.mean(series)), float(strain[0])
+        mean = _cumulative(strain, series, np.array([strain[-1]]))[0] / (strain[-1] - strain[0])
+        return float(mean), float(0.5 * (strain[0] + strain[-1]))
+    starts = np.concatenate([strain[strain + window <= strain[-1]],
+                             strain[strain - window >= strain[0]] - window])
+    starts = np.unique(starts)
+    means = (_cumulative(strain, series, starts + window)
+             - _cumulative(strain, series, starts)) / window
+    best = int(np.argmax(means))
+    return float(means[best]), float(starts[best] + 0.5 * window)
+
+
+def peak(axial_strain, deviatoric_stress, window: float = 0.0) -> tuple[float, float]:
+    """The peak deviatoric stress: the largest moving mean over ``window`` of axial strain.
+
+    Parameters
+    ----------
+    axial_strain, deviatoric_stress : array_like, shape (n_record,)
+        Records of the shear phase (1, Pa).
+    window : float
+        Axial-strain window of the moving mean (``analysis.peak_window``), >= 0; 0 takes the
+        largest single record. See :func:`windowed_mean_max`.
 
     Returns
     -------
     (q_peak, axial_strain_at_peak) : tuple of float
-        Pa and 1.
+        Pa and 1 (the middle of the window of the peak; with ``window = 0`` the strain where
+        the largest record is first reached).
     """
     strain, q = _strain_and(axial_strain, deviatoric_stress, "deviatoric_stress")
-    index = int(np.nanargmax(q))
-    return float(q[index]), float(strain[index])
+    return windowed_mean_max(strain, q, window)
 
 
 def residual_mean(axial_strain, values, window: float) -> float:
@@ -64,6 +129,23 @@ def residual_mean(axial_strain, values, window: float) -> float:
     x = np.concatenate([[start], strain[inside]])
     y = np.concatenate([[np.interp(start, strain, series)], series[inside]])
     return float(np.trapezoid(y, x) / (x[-1] - x[0]))
+
+
+def residual_dilatancy_angle(axial_strain, volumetric_strain, window: float) -> float:
+    """Dilatancy angle (degree) over the last ``window`` of axial strain (the residual window).
+
+    The least-squares slope of the volumetric against the axial strain of the records in
+    ``[axial_strain[-1] - window, axial_strain[-1]]``, through :func:`dilatancy_angle`; 0 for a
+    sample deforming at constant volume. NaN when the window holds fewer than three records
+    at two or more strains (no slope to tell).
+    """
+    window = _check_window(window, "window")
+    strain, volumetric = _strain_and(axial_strain, volumetric_strain, "volumetric_strain")
+    inside = strain >= strain[-1] - window
+    if np.count_nonzero(inside) < 3 or strain[inside][0] == strain[-1]:
+        return math.nan
+    slope = np.polyfit(strain[inside], volumetric[inside], 1)[0]
+    return dilatancy_angle(float(slope))
 
 
 def dilatancy_angle(slope: float) -> float:
@@ -102,8 +184,10 @@ def max_dilatancy_angle(axial_strain, volumetric_strain, window: float) -> float
     return best
 
 
-def secant_modulus_50(axial_strain, deviatoric_stress) -> float:
+def secant_modulus_50(axial_strain, deviatoric_stress, peak_window: float = 0.0) -> float:
     """Secant modulus E50 (Pa): half the peak deviatoric stress over the axial strain there.
+
+    The peak is :func:`peak` with ``window = peak_window`` (0: the largest single record).
 
     The strain at ``q_peak / 2`` is interpolated linearly between the records around its first
     crossing before the peak; the deviatoric stress at the start of shear is taken as its
@@ -111,7 +195,7 @@ def secant_modulus_50(axial_strain, deviatoric_stress) -> float:
     (about 0 after isotropic consolidation). NaN if q never rises above its start.
     """
     strain, q = _strain_and(axial_strain, deviatoric_stress, "deviatoric_stress")
-    q_peak, _ = peak(strain, q)
+    q_peak, _ = peak(strain, q, peak_window)
     target = 0.5 * q_peak
     if not q_peak > q[0] or not target > q[0]:
         return math.nan
@@ -126,11 +210,19 @@ def secant_modulus_50(axial_strain, deviatoric_stress) -> float:
 
 # name -> (units, long_name) of every metric run_metrics returns.
 METRIC_UNITS = {
-    "peak_deviatoric_stress": ("Pa", "peak deviatoric stress"),
-    "axial_strain_at_peak": ("1", "axial strain at the peak deviatoric stress"),
-    "peak_friction_angle": ("degree", "peak mobilised friction angle"),
+    "peak_deviatoric_stress": ("Pa", "peak deviatoric stress (largest moving mean over "
+                                     "analysis.peak_window of axial strain)"),
+    "axial_strain_at_peak": ("1", "axial strain at the peak deviatoric stress (middle of its "
+                                  "window)"),
+    "peak_friction_angle": ("degree", "peak mobilised friction angle (largest moving mean over "
+                                      "analysis.peak_window of axial strain)"),
     "residual_friction_angle": ("degree", "residual mobilised friction angle (mean over "
-                                          "analysis.residual_window at the end)"),
+                                          "analysis.residual_window at the end; NaN where "
+                                          "residual_reached is 0)"),
+    "residual_dilatancy_angle": ("degree", "dilatancy angle over analysis.residual_window at "
+                                           "the end"),
+    "residual_reached": ("1", "1 where the residual state is reached (residual_dilatancy_angle "
+                              "within analysis.residual_dilatancy_tolerance), else 0"),
     "max_dilatancy_angle": ("degree", "largest dilatancy angle over analysis.dilatancy_window"),
     "secant_modulus_50": ("Pa", "secant modulus E50 at half the peak deviatoric stress"),
     "final_void_ratio": ("1", "void ratio at the end of the test"),
@@ -140,7 +232,8 @@ METRIC_UNITS = {
 REPLICATE_KEYS = ("assembly", "confining_pressure", "replicate")
 
 
-def run_metrics(records, residual_window: float, dilatancy_window: float) -> dict:
+def run_metrics(records, residual_window: float, dilatancy_window: float, *,
+                peak_window: float, residual_dilatancy_tolerance: float) -> dict:
     """Summary metrics of one biaxial run from its shear-phase time series.
 
     Parameters
@@ -148,25 +241,42 @@ def run_metrics(records, residual_window: float, dilatancy_window: float) -> dic
     records : mapping of str to array, shape (n_record,)
         ``axial_strain``, ``deviatoric_stress``, ``mobilized_friction_angle`` (degree),
         ``volumetric_strain`` and ``void_ratio`` as in a run file.
-    residual_window, dilatancy_window : float
-        Axial-strain windows (``analysis`` section of the configuration).
+    residual_window, dilatancy_window, peak_window : float
+        Axial-strain windows (``analysis`` section of the configuration); ``peak_window`` of
+        the moving means whose largest values are the peak deviatoric stress and friction
+        angle (:func:`peak`, >= 0).
+    residual_dilatancy_tolerance : float
+        Largest absolute dilatancy angle (degree, > 0) over the residual window at which the
+        residual state counts as reached; the residual friction angle is NaN elsewhere.
 
     Returns
     -------
     dict of str to float
-        Every key of :data:`METRIC_UNITS`.
+        Every key of :data:`METRIC_UNITS` (``residual_reached`` an int, 0 or 1).
     """
+    peak_window = _check_window(peak_window, "peak_window", allow_zero=True)
+    if not (isinstance(residual_dilatancy_tolerance, (int, float))
+            and 0 < residual_dilatancy_tolerance <= 90):
+        raise ValueError(f"residual_dilatancy_tolerance must be an angle in (0, 90] degree, got "
+                         f"{residual_dilatancy_tolerance!r}")
     strain = records["axial_strain"]
-    q_peak, strain_at_peak = peak(strain, records["deviatoric_stress"])
+    q_peak, strain_at_peak = peak(strain, records["deviatoric_stress"], peak_window)
     friction = _series(records["mobilized_friction_angle"], "mobilized_friction_angle")
+    friction_peak, _ = windowed_mean_max(strain, friction, peak_window)
+    residual_psi = residual_dilatancy_angle(strain, records["volumetric_strain"],
+                                            residual_window)
+    reached = bool(abs(residual_psi) <= residual_dilatancy_tolerance)  # (NaN: not reached)
     return dict(
         peak_deviatoric_stress=q_peak,
         axial_strain_at_peak=strain_at_peak,
-        peak_friction_angle=float(np.nanmax(friction)),
-        residual_friction_angle=residual_mean(strain, friction, residual_window),
+        peak_friction_angle=friction_peak,
+        residual_friction_angle=(residual_mean(strain, friction, residual_window) if reached
+                                 else math.nan),
+        residual_dilatancy_angle=residual_psi,
+        residual_reached=int(reached),
         max_dilatancy_angle=max_dilatancy_angle(strain, records["volumetric_strain"],
                                                 dilatancy_window),
-        secant_modulus_50=secant_modulus_50(strain, records["deviatoric_stress"]),
+        secant_modulus_50=secant_modulus_50(strain, records["deviatoric_stress"], peak_window),
         final_void_ratio=float(_series(records["void_ratio"], "void_ratio")[-1]),
     )
 

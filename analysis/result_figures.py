@@ -215,8 +215,10 @@ def plot_friction_angles(combined: xr.Dataset | None):
     ax.set_xlabel(_label(x))
     ax.set_ylabel(_label(combined["peak_friction_angle"], "mobilised friction angle"))
     ax.legend(fontsize=8)
-    caption = ("Peak (solid, circles) and residual (dashed, squares; mean over "
-               "analysis.residual_window at the end of the test) mobilised friction angle "
+    caption = ("Peak (solid, circles; largest moving mean over analysis.peak_window of axial "
+               "strain) and residual (dashed, squares; mean over analysis.residual_window at "
+               "the end of the test, left out of the means where the run had not reached a "
+               "steady volume there: residual_reached 0) mobilised friction angle "
                "against confining pressure, breakable (red) and unbreakable (blue) "
                "assemblies; replicate means, bars from the smallest to the largest replicate.")
     return figure, caption

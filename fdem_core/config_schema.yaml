@@ -570,7 +570,8 @@ properties:
     description: Post-processing of the run files (metrics, force chains, breakage).
     type: object
     additionalProperties: false
-    required: [force_chain_angle, sieves, residual_window, dilatancy_window, axial_strain_step]
+    required: [force_chain_angle, sieves, residual_window, dilatancy_window, axial_strain_step,
+               peak_window, residual_dilatancy_tolerance]
     properties:
       force_chain_angle:
         description: >-
@@ -599,7 +600,8 @@ properties:
         description: >-
           Window of axial strain at the end of the test over which the residual friction angle
           is averaged. Unit: 1 (axial strain). Range: 0 < value <= biaxial.final_axial_strain.
-          Project default 0.02.
+          Project default 0.02. The residual friction angle is reported only where the sample
+          deforms at constant volume over this window (see residual_dilatancy_tolerance).
         type: number
         exclusiveMinimum: 0
         exclusiveMaximum: 1
@@ -622,3 +624,31 @@ properties:
         exclusiveMinimum: 0
         exclusiveMaximum: 1
         default: 0.0005
+      peak_window:
+        description: >-
+          Window of axial strain of the moving mean whose largest value is the peak deviatoric
+          stress and the peak friction angle (trapezoidal in axial strain, windows starting or
+          ending at a record; the axial strain at the peak is the middle of the best window),
+          so that a single record caught in a stick-slip spike does not set the peak. Averaging
+          a smooth peak of curvature q'' lowers it by about q'' x window^2 / 24. 0 takes the
+          largest single record. Unit: 1 (axial strain). Range: 0 <= value < 1. Project
+          default 0.0025: wide enough to span several records and stick-slip events, small
+          against the 2-4 % axial strain to the peak of the default runs (a bias of about
+          3e-4 q_peak for a peak as curved as q_p (e / e_p) exp(1 - e / e_p) at e_p = 3 %).
+        type: number
+        minimum: 0
+        exclusiveMaximum: 1
+        default: 0.0025
+      residual_dilatancy_tolerance:
+        description: >-
+          The residual friction angle is reported only where the residual state is reached:
+          where the dilatancy angle of the least-squares slope of volumetric against axial
+          strain over the residual_window is within plus or minus this value; otherwise it is
+          NaN and the summary variable residual_reached is 0. Unit: degree. Range: > 0 and
+          <= 90. Project default 3 (a volumetric slope of about 0.1: deformation at nearly
+          constant volume, the critical state's signature, within the scatter of a small
+          sample's volume change over a short window).
+        type: number
+        exclusiveMinimum: 0
+        maximum: 90
+        default: 3.0

@@ -97,7 +97,7 @@ def test_design_section_8_keys_are_all_present():
             "checkpoint_every", "threads",
         },
         "analysis": {"force_chain_angle", "sieves", "residual_window", "dilatancy_window",
-                     "axial_strain_step"},
+                     "axial_strain_step", "peak_window", "residual_dilatancy_tolerance"},
     }
     assert {section: set(cfg[section]) for section in cfg} == expected
     assert set(cfg["cohesive"]["mixed_mode"]) == {"law", "exponent"}
@@ -128,6 +128,8 @@ def test_defaults_validate_and_match_design_section_9():
     assert cfg["biaxial"]["inertial_number"] == 5e-3
     assert cfg["biaxial"]["lateral"] == "rigid"
     assert cfg["biaxial"]["snapshot_axial_strains"] == [0.0, 0.02, 0.05, 0.1, 0.15]
+    assert cfg["analysis"]["peak_window"] == 0.0025
+    assert cfg["analysis"]["residual_dilatancy_tolerance"] == 3.0
     assert cfg["assembly"]["elements_per_diameter"] == 6
     assert cfg["assembly"]["n_particles"] == 40 and cfg["assembly"]["gradation"] is None
     assert cfg["assembly"]["seating_pressure"] <= 0.01 * min(cfg["biaxial"]["confining_pressures"])
