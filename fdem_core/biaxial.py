@@ -5,12 +5,18 @@
    every wall carries σ3 within 1 % with the assembly at rest (kinetic energy below 1e-4 of the
    stored elastic energy).
 2. *Shear*, with the configured damping: the bottom platen stands, the top platen moves down at
-   the constant speed that the inertial number sets, ``I = (strain rate) d50 sqrt(rho / σ3)``,
-   to ``final_axial_strain``, while each lateral wall is pushed by σ3 times the current height
+   the speed that the inertial number sets, ``I = (strain rate) d50 sqrt(rho / σ3)``, to
+   ``final_axial_strain``, while each lateral wall is pushed by σ3 times the current height
    as a rigid wall with mass (:meth:`~fdem_core.simulation.Simulation.set_wall_pressure`), so
-   it carries σ3 on average however fast the sample dilates. Strains are measured from the
-   start of shear (H0, A0); ``sigma_3`` is the lateral walls' mean force over each record
-   interval, ``sigma_1`` the platens' mean force at the record, each over the current length.
+   it carries σ3 on average however fast the sample dilates. The platen speed starts at 0 and
+   ramps up linearly to its full value over ``biaxial.ramp_axial_strain`` of axial strain (in
+   steps of :data:`_CONTROL_EVERY` shear steps, see :meth:`BiaxialTest.platen_speed_at`), so
+   that the platen does not strike the consolidated sample with a velocity jump. Strains are
+   measured from the start of shear (H0, A0); ``sigma_3`` is the lateral walls' mean force
+   over each record interval over the current height, ``sigma_1`` the platens' mean force over
+   the record interval (their impulse change, :attr:`Simulation.wall_impulse`) over the
+   current width; the first record, at the start of shear, has no interval and takes the
+   forces of that step.
 
 With ``biaxial.lateral: flexible`` the lateral walls are replaced by the membrane of
 :mod:`fdem_core.membrane` (a band on each side, loaded by σ3 normal to each outer segment, its
@@ -25,12 +31,13 @@ ends following the platens vertically and sliding freely along them):
   on both bands, over the platen gap H (exact from the bands' momentum balance, like the pressure
   walls' mean).
 * ``sigma_1``: the platens' loads on the sample over the mean width A / H: each platen wall's
-  contact force plus the vertical force of the particles on the membrane's end nodes at that
-  platen (the corner particles press into the platen by the penalty overlap and rest partly on
-  them). The membrane's *own* axial force -- the support reactions of its end nodes less those
-  particle forces, a tension of a few per cent of σ3 W from the band pressed into the voids
-  between the boundary grains -- is left out, as a laboratory membrane correction does, and
-  recorded as ``membrane_axial_force`` (its load cell reading is ``sigma_1 W +
+  contact force (its mean over the record interval, from the wall's impulse) plus the vertical
+  force of the particles on the membrane's end nodes at that platen (at the record step: no
+  impulse of it is accumulated; the corner particles press into the platen by the penalty overlap
+  and rest partly on them). The membrane's *own* axial force -- the support reactions of its end
+  nodes less those particle forces, a tension of a few per cent of σ3 W from the band pressed into
+  the voids between the boundary grains -- is left out, as a laboratory membrane correction does,
+  and recorded as ``membrane_axial_force`` (its load cell reading is ``sigma_1 W +
   membrane_axial_force``).
 * Area A (volumetric strain, void ratio): enclosed by the bands' inner faces and the platen
   lines. Solid area, coordination number, fragments, snapshots (nodes, elements, contacts) are
@@ -39,6 +46,11 @@ ends following the platens vertically and sliding freely along them):
 * Energy: the work of σ3 on the bands is external work (applied loads) and their strain energy
   is part of ``strain_energy`` (also recorded alone as ``membrane_strain_energy``), so the
   ledger's balance includes the membrane.
+
+At the end of the run the records past the platen's ramp are checked against the quasi-static
+criterion of :func:`quasi_static` (``biaxial.quasi_static_kinetic_ratio`` and
+``biaxial.quasi_static_unbalanced_ratio``); the result goes to the run file's attributes and a
+run that fails it is reported by a warning line.
 
 Records every ``solver.record_every`` steps of shear (DESIGN §5 names), snapshots at
 ``biaxial.snapshot_axial_strains`` and at the peak deviatoric stress, a checkpoint every
@@ -73,7 +85,7 @@ from .simulation import Simulation, SimulationError
 from .solver import _first_non_finite
 from .threads import configured_threads
 
-__all__ = ["BiaxialTest", "RunHealthError", "run_biaxial", "axial_strain_rate"]
+__all__ = ["BiaxialTest", "RunHealthError", "run_biaxial", "axial_strain_rate", "quasi_static"]
 
 # Servo targets are refreshed every this many steps (and at every record).
 _CONTROL_EVERY = 100
@@ -116,6 +128,58 @@ def axial_strain_rate(inertial_number: float, d50: float, density: float,
     return inertial_number / (d50 * math.sqrt(density / confining_pressure))
 
 
+def quasi_static(records, ramp_axial_strain: float, kinetic_ratio_limit: float,
+                 unbalanced_ratio_limit: float) -> dict:
+    """Whether a shear phase was quasi-static: the criterion of the biaxial run files.
+
+    The medians of ``kinetic_energy_ratio`` (kinetic over stored elastic energy) and of
+    ``unbalanced_force_ratio`` (mean out-of-balance nodal force over mean contact normal force)
+    over the records past the platen's ramp (axial strain >= ``ramp_axial_strain``, the first
+    record, at the start of shear, left out) must both be below their limits. Medians, so that
+    a few records caught in a stick-slip event do not decide it.
+
+    Parameters
+    ----------
+    records : mapping of str to array, shape (n_record,)
+        ``axial_strain``, ``kinetic_energy_ratio`` and ``unbalanced_force_ratio`` (all 1).
+    ramp_axial_strain : float
+        Axial strain (1) over which the platen speed ramps up (``biaxial.ramp_axial_strain``).
+    kinetic_ratio_limit, unbalanced_ratio_limit : float
+        ``biaxial.quasi_static_kinetic_ratio`` and ``biaxial.quasi_static_unbalanced_ratio``
+        (1), > 0.
+
+    Returns
+    -------
+    dict
+        ``quasi_static`` (int, 1 or 0), ``median_kinetic_energy_ratio`` and
+        ``median_unbalanced_force_ratio`` (float, 1; NaN and ``quasi_static`` 0 where no
+        record lies past the ramp).
+    """
+    for name, limit in (("kinetic_ratio_limit", kinetic_ratio_limit),
+                        ("unbalanced_ratio_limit", unbalanced_ratio_limit)):
+        if not (isinstance(limit, (int, float)) and limit > 0 and math.isfinite(limit)):
+            raise ValueError(f"{name} must be a finite ratio > 0, got {limit!r}")
+    if not (math.isfinite(ramp_axial_strain) and ramp_axial_strain >= 0):
+        raise ValueError(f"ramp_axial_strain must be >= 0, got {ramp_axial_strain!r}")
+    strain = np.asarray(records["axial_strain"], dtype=float)
+    kinetic = np.asarray(records["kinetic_energy_ratio"], dtype=float)
+    unbalanced = np.asarray(records["unbalanced_force_ratio"], dtype=float)
+    if not strain.shape == kinetic.shape == unbalanced.shape or strain.ndim != 1:
+        raise ValueError(f"records: axial_strain, kinetic_energy_ratio and "
+                         f"unbalanced_force_ratio must be 1-D series of one length, got "
+                         f"{strain.shape}, {kinetic.shape}, {unbalanced.shape}")
+    past = (np.arange(strain.size) > 0) & (strain >= ramp_axial_strain)
+    if not past.any():
+        return {"quasi_static": 0, "median_kinetic_energy_ratio": math.nan,
+                "median_unbalanced_force_ratio": math.nan}
+    median_kinetic = float(np.median(kinetic[past]))
+    median_unbalanced = float(np.median(unbalanced[past]))
+    return {"quasi_static": int(median_kinetic < kinetic_ratio_limit
+                                and median_unbalanced < unbalanced_ratio_limit),
+            "median_kinetic_energy_ratio": median_kinetic,
+            "median_unbalanced_force_ratio": median_unbalanced}
+
+
 @dataclass
 class BiaxialTest:
     """The state of one biaxial run: the simulation and the protocol's records and counters.
@@ -148,6 +212,13 @@ class BiaxialTest:
     wall_mass: float = 1.0
     last_record_step: int = 0
     last_record_speed: list = field(default_factory=lambda: [0.0, 0.0])
+    # The platen's speed ramp (biaxial.ramp_axial_strain) and its length in control blocks of
+    # _CONTROL_EVERY shear steps, set at the start of shear (0: full speed from the start).
+    ramp_strain: float = 0.0
+    ramp_blocks: int = 0
+    # Compressive normal impulse (N s/m) of the particles on the bottom and top platen at the
+    # previous record (for the interval mean of sigma_1).
+    last_record_platen_impulse: list = field(default_factory=lambda: [0.0, 0.0])
     # Flexible lateral boundary (``biaxial.lateral: flexible``): the membrane bands, appended to
     # the particles as bodies n_particles and n_particles + 1, and the x momentum and applied
     # x impulse of each band at the previous record (for the interval mean of sigma_3).
@@ -218,6 +289,39 @@ class BiaxialTest:
             carried = self.membrane.axial_force(self.sim, platen)
             own.append(carried - (self.platen_force(wall) - self.sim.wall_normal_force(wall)))
         return 0.5 * (own[0] + own[1])
+
+    def _platen_impulse(self):
+        """Compressive normal impulse (N s/m) of the particles on the bottom and top platen."""
+        impulse = self.sim.wall_impulse
+        return [float(-impulse[w] @ self.sim.wall_normal[w]) for w in (BOTTOM, TOP)]
+
+    def platen_force_average(self):
+        """Mean compressive axial force (N/m) of each platen on the sample since the record.
+
+        The change of the platen wall's normal impulse (:attr:`Simulation.wall_impulse`, the
+        trapezoidal sum of its force over every step) over the time since the previous record:
+        the exact interval mean, as the lateral walls' :meth:`lateral_force_average` is. With
+        the membrane, the particles' vertical force on the bands' end nodes at that platen is
+        added as its value at the current step (see :meth:`platen_force`; no impulse of it is
+        accumulated). With no interval (the record at the start of shear), the forces now.
+
+        Returns
+        -------
+        list of float
+            [bottom, top] (N/m).
+        """
+        sim = self.sim
+        interval = (sim.step - self.last_record_step) * sim.dt
+        if interval <= 0:
+            return [self.platen_force(BOTTOM), self.platen_force(TOP)]
+        impulse = self._platen_impulse()
+        out = []
+        for i, wall in enumerate((BOTTOM, TOP)):
+            mean = (impulse[i] - self.last_record_platen_impulse[i]) / interval
+            if self.flexible:
+                mean += self.platen_force(wall) - sim.wall_normal_force(wall)
+            out.append(mean)
+        return out
 
     def stresses(self):
         """sigma_1 (platen forces over the mean width A / H) and sigma_3 (instantaneous).
@@ -413,12 +517,16 @@ class BiaxialTest:
         self.height0 = b[3] - b[1]
         self.area0 = self.enclosed_area()
         self.platen_speed = self.strain_rate * self.height0
+        # The ramp's displacement, v dt (blocks x _CONTROL_EVERY) / 2, is ramp_strain H0.
+        self.ramp_blocks = int(round(2.0 * self.ramp_strain * self.height0
+                                     / (self.platen_speed * sim.dt * _CONTROL_EVERY)))
         # Rounded like the snapshot steps, so the last snapshot falls on the last step.
         self.total_steps = max(1, self.shear_step_of_strain(self.final_axial_strain))
         self.sim.set_wall_velocity(BOTTOM, (0.0, 0.0))
-        self.sim.set_wall_velocity(TOP, (0.0, -self.platen_speed))
+        self.sim.set_wall_velocity(TOP, (0.0, -self.platen_speed_at(0)))
         self._confine()
         self.last_record_step = sim.step
+        self.last_record_platen_impulse = self._platen_impulse()
         if self.flexible:
             self.last_record_momentum = self._band_momentum()
             self.last_record_impulse = self.membrane.impulse_until(sim)
@@ -426,9 +534,51 @@ class BiaxialTest:
         self._record()
         self._snapshots_due(0)
 
+    def platen_speed_at(self, k: int) -> float:
+        """Speed (m/s) of the top platen in shear step ``k`` (moving from step k to k + 1).
+
+        During the ramp, the first :attr:`ramp_blocks` blocks of :data:`_CONTROL_EVERY` steps,
+        block ``j`` moves at ``v (j + 1/2) / ramp_blocks`` (the linear ramp from 0 to the full
+        speed ``v`` = :attr:`platen_speed` sampled at the middle of each block); after it at
+        ``v``. A function of the step count alone, so a resumed run moves the same way.
+        """
+        block = k // _CONTROL_EVERY
+        if block >= self.ramp_blocks:
+            return self.platen_speed
+        return self.platen_speed * (block + 0.5) / self.ramp_blocks
+
+    def platen_displacement(self, k: int) -> float:
+        """Closing (m) of the platen gap after ``k`` shear steps at :meth:`platen_speed_at`.
+
+        ``v dt (k - K / 2)`` past the ramp of ``K = ramp_blocks x _CONTROL_EVERY`` steps (it
+        lags the full-speed motion by half the ramp), and inside it the sum over the ramp's
+        blocks, ``v dt (c j^2 / 2 + r (j + 1/2)) / ramp_blocks`` in step ``r`` of block ``j``
+        (``c`` = :data:`_CONTROL_EVERY`).
+        """
+        c, n = _CONTROL_EVERY, self.ramp_blocks
+        speed_step = self.platen_speed * self.sim.dt
+        if k >= n * c:
+            return (k - 0.5 * n * c) * self.platen_speed * self.sim.dt
+        block, r = divmod(k, c)
+        return speed_step * (0.5 * c * block * block + r * (block + 0.5)) / n
+
     def shear_step_of_strain(self, strain: float) -> int:
-        """Shear step at which the platen has closed ``strain * H0``."""
-        return int(round(strain * self.height0 / (self.platen_speed * self.sim.dt)))
+        """Shear step at which the platen has closed ``strain * H0`` (the nearest one).
+
+        The inverse of :meth:`platen_displacement`.
+        """
+        steps = strain * self.height0 / (self.platen_speed * self.sim.dt)
+        c, n = _CONTROL_EVERY, self.ramp_blocks
+        if steps >= 0.5 * n * c:
+            return int(round(steps + 0.5 * n * c))
+        # inside the ramp: the block j with c j^2 / (2 n) <= steps, then the step in it
+        block = min(n - 1, int(math.sqrt(max(0.0, 2.0 * n * steps / c))))
+        while block + 1 < n and 0.5 * c * (block + 1) ** 2 / n <= steps:
+            block += 1
+        while block > 0 and 0.5 * c * block * block / n > steps:
+            block -= 1
+        within = (steps - 0.5 * c * block * block / n) * n / (block + 0.5)
+        return int(c * block + round(within))
 
     def next_event(self, k: int) -> int:
         """The next shear step after ``k`` at which the protocol acts."""
@@ -450,6 +600,9 @@ class BiaxialTest:
         done = {"record": target % self.record_every == 0 or target == self.total_steps,
                 "checkpoint": bool(self.checkpoint_every) and target % self.checkpoint_every == 0,
                 "finished": target >= self.total_steps}
+        if target <= self.ramp_blocks * _CONTROL_EVERY:
+            # (before the membrane's update, which makes its ends follow the platen's speed)
+            self.sim.set_wall_velocity(TOP, (0.0, -self.platen_speed_at(target)))
         self._confine()
         if done["record"]:
             self._record()
@@ -458,7 +611,7 @@ class BiaxialTest:
 
     # ---------------------------------------------------------------- measurements
     def _snapshots_due(self, k):
-        strain = k * self.platen_speed * self.sim.dt / self.height0
+        strain = self.platen_displacement(k) / self.height0
         for s in self.snapshot_strains:
             if self.shear_step_of_strain(s) == k:
                 self.snapshots.append(self._snapshot(strain))
@@ -497,7 +650,11 @@ class BiaxialTest:
 
     def _record(self):
         sim = self.sim
-        sigma_1, _, _, width, height = self.stresses()
+        _, _, _, width, height = self.stresses()
+        # sigma_1: the platens' mean force over the record interval, from their impulse (the
+        # force of a platen at one step is as noisy as a lateral wall's).
+        sigma_1 = 0.5 * sum(self.platen_force_average()) / width
+        self.last_record_platen_impulse = self._platen_impulse()
         # sigma_3: the exact mean over the record interval of the lateral boundary's force
         # (the instantaneous force of a wall or band rattled by a few particles is noisy).
         if self.flexible:
@@ -611,6 +768,11 @@ def _check_inputs(assembly: AssemblyData, confining_pressure: float, config: dic
             [("assembly.seating_pressure", f"must be <= {0.01 * confining_pressure:g}")])
     biaxial = config["biaxial"]
     final = biaxial["final_axial_strain"]
+    ramp = biaxial["ramp_axial_strain"]
+    if not ramp < final:
+        raise ConfigError(f"biaxial.ramp_axial_strain = {ramp} must be < "
+                          f"biaxial.final_axial_strain = {final}",
+                          [("biaxial.ramp_axial_strain", f"must be < {final}")])
     for i, s in enumerate(biaxial["snapshot_axial_strains"]):
         if not 0 <= s <= final:
             key = f"biaxial.snapshot_axial_strains[{i}]"
@@ -661,6 +823,7 @@ def _new_test(assembly: AssemblyData, confining_pressure: float, config: dict) -
         n_particle_elements=assembly.mesh.n_elements, records=records,
         sim=sim, assembly=assembly, confining_pressure=float(confining_pressure),
         final_axial_strain=biaxial["final_axial_strain"], strain_rate=rate,
+        ramp_strain=float(biaxial["ramp_axial_strain"]),
         snapshot_strains=sorted(set(biaxial["snapshot_axial_strains"])),
         record_every=config["solver"]["record_every"],
         checkpoint_every=config["solver"]["checkpoint_every"], gain=gain,
@@ -738,8 +901,10 @@ def run_biaxial(assembly_path: str | os.PathLike, confining_pressure: float, con
     Returns
     -------
     dict
-        ``peak_deviatoric_stress`` (Pa), ``axial_strain_at_peak``, ``broken_cie``, ``steps``,
-        ``seconds``, ``resumed`` (bool).
+        ``peak_deviatoric_stress`` (Pa, the largest record), ``axial_strain_at_peak``,
+        ``broken_cie``, ``steps``, ``seconds``, ``resumed`` (bool), and the quasi-static check
+        of :func:`quasi_static` (also in the run file's attributes): ``quasi_static`` (1 or 0),
+        ``median_kinetic_energy_ratio``, ``median_unbalanced_force_ratio``.
 
     Raises
     ------
@@ -774,6 +939,9 @@ def run_biaxial(assembly_path: str | os.PathLike, confining_pressure: float, con
     records = test.records
     q = np.asarray(records["deviatoric_stress"])
     peak = int(np.argmax(q))
+    biaxial = config["biaxial"]
+    steady = quasi_static(records, test.ramp_strain, biaxial["quasi_static_kinetic_ratio"],
+                          biaxial["quasi_static_unbalanced_ratio"])
     attrs = {
         "confining_pressure": float(confining_pressure),
         "lateral_boundary": config["biaxial"]["lateral"],
@@ -785,6 +953,12 @@ def run_biaxial(assembly_path: str | os.PathLike, confining_pressure: float, con
         "time_step": float(sim.dt),
         "consolidation_steps": int(test.consolidation_steps),
         "damping_kind": sim.solver.damping_kind,
+        "ramp_axial_strain": float(test.ramp_strain),
+        **steady,
+        "quasi_static_note": (
+            "quasi_static is 1 where the medians over the records past the platen's ramp of "
+            "kinetic_energy_ratio and unbalanced_force_ratio are below "
+            "biaxial.quasi_static_kinetic_ratio and biaxial.quasi_static_unbalanced_ratio"),
     }
     if test.flexible:
         attrs.update({
@@ -808,7 +982,14 @@ def run_biaxial(assembly_path: str | os.PathLike, confining_pressure: float, con
     summary = {"peak_deviatoric_stress": float(q[peak]),
                "axial_strain_at_peak": float(records["axial_strain"][peak]),
                "broken_cie": int(records["broken_cie"][-1]), "steps": int(sim.step),
-               "seconds": seconds, "resumed": resumed}
+               "seconds": seconds, "resumed": resumed, **steady}
+    if not steady["quasi_static"]:
+        report(f"WARNING: {label} was not quasi-static: median kinetic/stored energy ratio "
+               f"{steady['median_kinetic_energy_ratio']:.3g} (limit "
+               f"{biaxial['quasi_static_kinetic_ratio']:g}), median unbalanced-force ratio "
+               f"{steady['median_unbalanced_force_ratio']:.3g} (limit "
+               f"{biaxial['quasi_static_unbalanced_ratio']:g}) past the platen's ramp; filter "
+               "it out by the run file's quasi_static attribute or summary.csv", force=True)
     report(f"{label}: peak q = {q[peak]:.4g} Pa at axial strain "
            f"{summary['axial_strain_at_peak']:.4f}, {summary['broken_cie']} broken CIEs; "
            f"{sim.step} steps in {seconds:.1f} s; wrote {out}", force=True)

@@ -375,7 +375,8 @@ properties:
     type: object
     additionalProperties: false
     required: [confining_pressures, final_axial_strain, inertial_number, lateral,
-               snapshot_axial_strains]
+               snapshot_axial_strains, ramp_axial_strain, quasi_static_kinetic_ratio,
+               quasi_static_unbalanced_ratio]
     properties:
       confining_pressures:
         description: >-
@@ -430,6 +431,50 @@ properties:
           minimum: 0
           exclusiveMaximum: 1
         default: [0.0, 0.02, 0.05, 0.1, 0.15]
+      ramp_axial_strain:
+        description: >-
+          Axial strain over which the top platen's speed ramps up linearly from 0 to the full
+          speed of `inertial_number` at the start of shear (the speed is stepped every 100
+          steps), so that the platen does not strike the consolidated sample with a velocity
+          jump and send a stress wave through it. The ramp lasts 2 x ramp_axial_strain / (axial
+          strain rate) and the platen lags the full-speed motion by ramp_axial_strain x H0
+          after it; snapshots and the final strain are still reached exactly. 0 moves at the
+          full speed from the first step. Unit: 1 (axial strain). Range: 0 <= value <
+          final_axial_strain. Project default 0.002: 6e-4 s at the default rate and 1 MPa,
+          about a dozen elastic wave transits of the default 0.1 m sample (sqrt(E / rho) =
+          1.9 km/s), and well before the peak (2-4 % axial strain).
+        type: number
+        minimum: 0
+        exclusiveMaximum: 0.5
+        default: 0.002
+      quasi_static_kinetic_ratio:
+        description: >-
+          Quasi-static criterion, kinetic part: a run is flagged quasi-static (run file
+          attribute and summary variable `quasi_static`) only if the median of its records'
+          kinetic_energy_ratio (kinetic over stored elastic energy) past the platen's ramp is
+          below this value. Unit: 1. Range: > 0. Project default 1: even a perfectly
+          quasi-static shear moves the grains with the platens' affine field (v = strain rate
+          x height above the bottom), whose kinetic energy per unit area, (1 - n) rho (strain
+          rate x H)^2 / 6, is of order (1 - n) (E / sigma_3) I^2 (H / d50)^2 / 6 of the
+          stored energy (about sigma^2 / E per unit area, growing with sigma_1^2 as q rises):
+          at the defaults (E / sigma_3 = 0.5-2e4, I = 5e-3, H / d50 = 7) 0.5-2 at the start
+          of shear and a few tenths past the peak, so a median below 1 is what the imposed
+          motion allows and a median above it says that inertia, not the skeleton's
+          stiffness, holds the energy (a shock, rattling, a collapsing sample). The affine
+          share scales with I^2: lower the limit for slower runs.
+        type: number
+        exclusiveMinimum: 0
+        default: 1.0
+      quasi_static_unbalanced_ratio:
+        description: >-
+          Quasi-static criterion, force part: a run is flagged quasi-static only if the median
+          of its records' unbalanced_force_ratio (mean out-of-balance nodal force over mean
+          contact normal force) past the platen's ramp is below this value. Unit: 1. Range:
+          > 0. Project default 0.01, the usual static-equilibrium bound of DEM biaxial and
+          triaxial tests (out-of-balance forces within 1 % of the contact forces).
+        type: number
+        exclusiveMinimum: 0
+        default: 0.01
 
   crushing:
     description: >-

@@ -255,6 +255,186 @@ def test_lateral_force_average_is_the_mean_of_the_wall_force(tmp_path):
     assert test.lateral_force_average() == pytest.approx(mean, rel=1e-9)
 
 
+def test_sigma_1_is_the_interval_mean_of_the_platen_impulse():
+    """The platens' impulse (Simulation.wall_impulse) changes by the trapezoidal sum of their
+    per-step forces; a record's sigma_1 is the mean of both over the interval and the width."""
+    from fdem_core.biaxial import BOTTOM, TOP, _new_test
+
+    _, unbreakable = pair_assemblies(disc_packing(n=3, seed=11))
+    test = _new_test(unbreakable, SIGMA3, load_config(overrides=CONFIG))
+    test.consolidate(2_000_000)
+    assert test.phase == "shear"
+    sim = test.sim
+    for _ in range(300):
+        sim.run(1)
+    # step by step: the impulse change is the trapezoid of the wall forces of every step
+    start = sim.wall_impulse
+    start_step = sim.step
+    test.last_record_step = sim.step
+    test.last_record_platen_impulse = test._platen_impulse()
+    previous = np.array([sim.wall_force(w) for w in range(4)])
+    summed = np.zeros((4, 2))
+    normal_forces = []
+    for _ in range(250):
+        sim.run(1)
+        now = np.array([sim.wall_force(w) for w in range(4)])
+        summed += 0.5 * (now + previous) * sim.dt
+        previous = now
+        normal_forces.append([sim.wall_normal_force(BOTTOM), sim.wall_normal_force(TOP)])
+    normal_forces = np.array(normal_forces)
+    assert np.all(np.ptp(normal_forces, axis=0) > 1e-3 * np.abs(normal_forces.mean(axis=0)))
+    change = sim.wall_impulse - start
+    for w in (BOTTOM, TOP):
+        assert change[w] == pytest.approx(summed[w], rel=1e-12, abs=1e-12 * np.abs(
+            summed[w]).max())
+    # the mean compressive force is the impulse change over the interval
+    interval = (sim.step - start_step) * sim.dt
+    expected = [float(-summed[w] @ sim.wall_normal[w]) / interval for w in (BOTTOM, TOP)]
+    assert test.platen_force_average() == pytest.approx(expected, rel=1e-12)
+    # ... and a record's sigma_1 is their mean over the width
+    box = test.box()
+    test._record()
+    assert test.records["sigma_1"][-1] == pytest.approx(
+        0.5 * sum(expected) / (box[2] - box[0]), rel=1e-12)
+    # through the protocol's own records: each sigma_1 is the impulse change since the
+    # previous record over the time and the width
+    before, step = sim.wall_impulse, sim.step
+    checked = 0
+    while checked < 2:
+        if not test.advance()["record"]:
+            continue
+        change = sim.wall_impulse - before
+        force = [float(-change[w] @ sim.wall_normal[w]) for w in (BOTTOM, TOP)]
+        box = test.box()
+        mean = 0.5 * sum(force) / ((sim.step - step) * sim.dt)
+        assert test.records["sigma_1"][-1] == pytest.approx(mean / (box[2] - box[0]),
+                                                            rel=1e-12)
+        before, step = sim.wall_impulse, sim.step
+        checked += 1
+
+
+def _ramp_test(ramp_blocks, platen_speed=0.37, dt=1.3e-7, height0=0.031):
+    """A BiaxialTest holding only what the platen's ramp depends on."""
+    from types import SimpleNamespace
+
+    from fdem_core.biaxial import BiaxialTest
+
+    return BiaxialTest(sim=SimpleNamespace(dt=dt), assembly=None, confining_pressure=1.0,
+                       final_axial_strain=0.01, strain_rate=platen_speed / height0,
+                       snapshot_strains=[], record_every=500, checkpoint_every=0, gain=0.0,
+                       speed_cap=0.0, height0=height0, platen_speed=platen_speed,
+                       ramp_blocks=ramp_blocks)
+
+
+def test_platen_speed_ramps_linearly_and_its_displacement_inverts():
+    from fdem_core.biaxial import _CONTROL_EVERY as C
+
+    test = _ramp_test(ramp_blocks=7)
+    v, dt, h0 = test.platen_speed, test.sim.dt, test.height0
+    speeds = np.array([test.platen_speed_at(k) for k in range(12 * C)])
+    # constant within each block of C steps, rising by v / n per block, full from block n on
+    blocks = speeds.reshape(12, C)
+    assert np.all(blocks == blocks[:, :1])
+    np.testing.assert_allclose(blocks[:7, 0], v * (np.arange(7) + 0.5) / 7, rtol=1e-15)
+    assert np.all(blocks[7:] == v)
+    assert speeds[0] < 0.1 * v
+    # the displacement is the sum of the steps' moves (the platen moves v_k dt in step k)
+    moved = np.concatenate([[0.0], np.cumsum(speeds * dt)])
+    closed = np.array([test.platen_displacement(k) for k in range(12 * C + 1)])
+    np.testing.assert_allclose(closed, moved, rtol=1e-12, atol=1e-12 * moved[-1])
+    # the ramp closes v dt n C / 2: half the full-speed motion over its duration
+    assert test.platen_displacement(7 * C) == pytest.approx(0.5 * v * dt * 7 * C, rel=1e-14)
+    # shear_step_of_strain inverts it: every step, and the nearest step to any strain
+    for k in range(0, 12 * C, 7):
+        assert test.shear_step_of_strain(test.platen_displacement(k) / h0) == k
+    rng = np.random.default_rng(2)
+    for strain in rng.uniform(0.0, moved[-1] / h0, 200):
+        k = test.shear_step_of_strain(strain)
+        error = abs(test.platen_displacement(k) - strain * h0)
+        assert error <= 0.5 * test.platen_speed_at(max(k - 1, 0)) * dt * (1 + 1e-9) + 1e-18
+    # no ramp: the full speed from the first step, exactly as without a ramp
+    flat = _ramp_test(ramp_blocks=0)
+    for k in (0, 1, 99, 100, 12345):
+        assert flat.platen_speed_at(k) == v
+        assert flat.platen_displacement(k) == k * v * dt
+    for strain in (0.0, 1e-4, 0.006, 0.012, 0.15):
+        assert flat.shear_step_of_strain(strain) == int(round(strain * h0 / (v * dt)))
+
+
+@pytest.mark.parametrize("kind", ["breakable", "unbreakable"])
+def test_shear_follows_the_ramp_to_the_final_strain(runs, kind):
+    """The records' axial strain, measured from the platens, is the ramped displacement of
+    the step; the final strain and the snapshots are reached; the quasi-static check is in
+    the file."""
+    from fdem_core.biaxial import _CONTROL_EVERY as C
+
+    ds = runs[kind]
+    ramp = ds.attrs["ramp_axial_strain"]
+    assert ramp == runs["config"]["biaxial"]["ramp_axial_strain"] > 0
+    v, dt, h0 = ds.attrs["platen_speed"], ds.attrs["time_step"], ds.attrs["initial_height"]
+    n = int(round(2 * ramp * h0 / (v * dt * C)))
+    assert n >= 2, "the ramp must span several control blocks for the check to mean much"
+    k = ds.step.values - ds.attrs["consolidation_steps"]
+    block, r = np.divmod(k, C)
+    expected = np.where(k >= n * C, (k - 0.5 * n * C) * v * dt,
+                        v * dt * (0.5 * C * block ** 2 + r * (block + 0.5)) / n) / h0
+    np.testing.assert_allclose(ds.axial_strain.values, expected, rtol=1e-8, atol=1e-10)
+    # in the ramp the platen lags the full-speed motion
+    early = (k > 0) & (k < n * C)
+    assert early.any() and np.all(ds.axial_strain.values[early] < (k * v * dt / h0)[early])
+    assert ds.axial_strain.values[-1] == pytest.approx(0.012, abs=0.5 * v * dt / h0 + 1e-12)
+    assert ds.attrs["quasi_static"] in (0, 1)
+    assert np.isfinite(ds.attrs["median_kinetic_energy_ratio"])
+    assert np.isfinite(ds.attrs["median_unbalanced_force_ratio"])
+
+
+def test_quasi_static_flag_of_slow_and_fast_records():
+    from fdem_core.biaxial import quasi_static
+
+    rng = np.random.default_rng(5)
+    strain = np.linspace(0.0, 0.05, 101)
+
+    def records(kinetic, unbalanced):
+        return {"axial_strain": strain,
+                "kinetic_energy_ratio": kinetic * rng.uniform(0.5, 1.5, strain.size),
+                "unbalanced_force_ratio": unbalanced * rng.uniform(0.5, 1.5, strain.size)}
+
+    slow = quasi_static(records(0.05, 2e-3), 0.002, 1.0, 0.01)
+    assert slow["quasi_static"] == 1
+    assert slow["median_kinetic_energy_ratio"] == pytest.approx(0.05, rel=0.2)
+    # fast in either sense fails it
+    assert quasi_static(records(5.0, 2e-3), 0.002, 1.0, 0.01)["quasi_static"] == 0
+    assert quasi_static(records(0.05, 0.1), 0.002, 1.0, 0.01)["quasi_static"] == 0
+    # the records of the ramp (and the first one) do not count: a start-up shock alone passes
+    shocked = records(0.05, 2e-3)
+    shocked["kinetic_energy_ratio"][strain < 0.02] = 50.0
+    shocked["unbalanced_force_ratio"][0] = 1.0
+    assert quasi_static(shocked, 0.0, 1.0, 0.01)["quasi_static"] == 1  # 40 of 100: median ok
+    assert quasi_static(shocked, 0.02, 1.0, 0.01)["median_kinetic_energy_ratio"] < 0.1
+    # a single spike does not decide it (medians)
+    spiked = records(0.05, 2e-3)
+    spiked["unbalanced_force_ratio"][50] = 10.0
+    assert quasi_static(spiked, 0.002, 1.0, 0.01)["quasi_static"] == 1
+    # no record past the ramp: not checked, so not quasi-static
+    none = quasi_static(records(0.05, 2e-3), 0.06, 1.0, 0.01)
+    assert none["quasi_static"] == 0 and np.isnan(none["median_kinetic_energy_ratio"])
+    with pytest.raises(ValueError, match="kinetic_ratio_limit"):
+        quasi_static(records(0.05, 2e-3), 0.002, 0.0, 0.01)
+    with pytest.raises(ValueError, match="unbalanced_ratio_limit"):
+        quasi_static(records(0.05, 2e-3), 0.002, 1.0, -1.0)
+
+
+def test_a_ramp_as_long_as_the_shear_is_refused(tmp_path):
+    _, unbreakable = pair_assemblies(read_assembly(SAMPLE))
+    write_assembly(tmp_path / "assembly.nc", unbreakable, command="test")
+    config = load_config(overrides={**CONFIG, "biaxial": {**CONFIG["biaxial"],
+                                                          "ramp_axial_strain": 0.012}})
+    out = tmp_path / "out.nc"
+    with pytest.raises(ConfigError, match="biaxial.ramp_axial_strain"):
+        run_biaxial(tmp_path / "assembly.nc", SIGMA3, config, out, printer=None)
+    assert not out.exists() and not checkpoint_path(out).exists()
+
+
 @pytest.mark.parametrize("pressure", [1e6, 4e6])
 def test_consolidation_ledger_closes(pressure):
     """Servo walls and local damping bring the breakable sample to sigma_3: every joule of the

@@ -86,7 +86,8 @@ def test_design_section_8_keys_are_all_present():
         },
         "biaxial": {
             "confining_pressures", "final_axial_strain", "inertial_number", "lateral",
-            "snapshot_axial_strains",
+            "snapshot_axial_strains", "ramp_axial_strain", "quasi_static_kinetic_ratio",
+            "quasi_static_unbalanced_ratio",
         },
         "crushing": {
             "shape", "diameter", "n_sides", "elements_per_diameter", "final_displacement",
@@ -128,6 +129,9 @@ def test_defaults_validate_and_match_design_section_9():
     assert cfg["biaxial"]["inertial_number"] == 5e-3
     assert cfg["biaxial"]["lateral"] == "rigid"
     assert cfg["biaxial"]["snapshot_axial_strains"] == [0.0, 0.02, 0.05, 0.1, 0.15]
+    assert cfg["biaxial"]["ramp_axial_strain"] == 0.002
+    assert cfg["biaxial"]["quasi_static_kinetic_ratio"] == 1.0
+    assert cfg["biaxial"]["quasi_static_unbalanced_ratio"] == 0.01
     assert cfg["analysis"]["peak_window"] == 0.0025
     assert cfg["analysis"]["residual_dilatancy_tolerance"] == 3.0
     assert cfg["assembly"]["elements_per_diameter"] == 6

@@ -29,8 +29,8 @@ DESIGN_SERIES = ("time axial_strain volumetric_strain sigma_1 sigma_3 deviatoric
                  "cohesive_energy contact_energy fracture_energy friction_energy damping_energy "
                  "kinetic_energy energy_balance_error").split()
 SUMMARY = ("peak_deviatoric_stress axial_strain_at_peak peak_friction_angle "
-           "residual_friction_angle max_dilatancy_angle final_broken_cie_fraction "
-           "relative_breakage marsal_breakage").split()
+           "residual_friction_angle residual_reached quasi_static max_dilatancy_angle "
+           "final_broken_cie_fraction relative_breakage marsal_breakage").split()
 
 
 def snakemake(folder, *args, timeout=1200):
