@@ -649,3 +649,35 @@ def test_a_run_that_blows_up_names_the_first_non_finite_node_and_its_particle():
     with pytest.raises(RunHealthError, match=rf"first non-finite node {bad} of particle 1;"):
         _run_phases(BlowsUp(), "run", "unused.ckpt", "label", lambda *a, **k: None,
                     time.perf_counter(), 0, 0)
+
+
+def test_a_run_that_is_not_quasi_static_says_so(tmp_path):
+    """With a limit no run can meet, the run file says quasi_static = 0 with the medians,
+    and a warning line is printed; the medians are those of the file's records."""
+    from fdem_core.biaxial import quasi_static
+
+    _, unbreakable = pair_assemblies(disc_packing(n=3, seed=11))
+    write_assembly(tmp_path / "assembly.nc", unbreakable, command="test")
+    config = load_config(overrides={
+        **CONFIG, "biaxial": {"final_axial_strain": 0.003, "inertial_number": 1e-3,
+                              "ramp_axial_strain": 0.001,
+                              "snapshot_axial_strains": [0.0, 0.003],
+                              "quasi_static_unbalanced_ratio": 1e-300},
+        "solver": {"record_every": 200, "checkpoint_every": 0},
+        "analysis": {"residual_window": 0.002, "dilatancy_window": 0.002}})
+    lines = []
+    summary = run_biaxial(tmp_path / "assembly.nc", SIGMA3, config, tmp_path / "run.nc",
+                          command="test", printer=lines.append)
+    assert summary["quasi_static"] == 0
+    warning = [line for line in lines if line.startswith("WARNING")]
+    assert len(warning) == 1 and "not quasi-static" in warning[0]
+    with xr.open_dataset(tmp_path / "run.nc") as ds:
+        assert ds.attrs["quasi_static"] == 0
+        expected = quasi_static({name: ds[name].values for name in
+                                 ("axial_strain", "kinetic_energy_ratio",
+                                  "unbalanced_force_ratio")}, 0.001, 1.0, 1e-300)
+        assert ds.attrs["median_unbalanced_force_ratio"] == pytest.approx(
+            expected["median_unbalanced_force_ratio"])
+        assert ds.attrs["median_unbalanced_force_ratio"] > 0
+    assert summary["median_kinetic_energy_ratio"] == pytest.approx(
+        expected["median_kinetic_energy_ratio"])
