@@ -35,6 +35,11 @@ configfile: os.path.join(workflow.basedir, "config", "config.yaml")
 report: os.path.join(workflow.basedir, "reports", "captions", "workflow.rst")
 
 
+# The validity studies read their own study file (see the end of this file), not this
+# configuration: take its name out before the configuration is validated.
+VALIDITY_FILE = config.pop("validity_file",
+                           os.path.join(workflow.basedir, "config", "validity.yaml"))
+
 # Our own validation first: it fills the defaults (from the schema) and names the offending key
 # and what is allowed; snakemake's schema validation of the complete result then can only agree.
 # (set_default=False: snakemake's default filling cannot descend into keys whose value is null.)
@@ -225,3 +230,96 @@ rule vtk:
         "logs/vtk.log",
     shell:
         "{PYTHON} -m analysis vtk --out {output} {input} > {log} 2>&1"
+
+
+# --------------------------------------------------------------------------------------------
+# Validity studies (python -m analysis validity --help): sample size, loading rate, mesh and
+# lateral boundary, each a ladder of one setting with replicates per level. The study file
+# (config/validity.yaml; another with --config validity_file=FILE) holds the ladders, sigma_3,
+# replicates and base configuration. Targets, each ending with its section of
+# reports/validity.md (the report keeps every other section of that file):
+#
+#   snakemake validity_size --cores 2        (validity_rate, validity_mesh, validity_boundary)
+#   snakemake validity --cores 2             (all four studies, one report)
+#
+# By hand, sequentially: python -m analysis validity run --study size --study-file FILE, then
+# python -m analysis validity report.
+
+from analysis.validity import (STUDY_NAMES, run_path, specimen_path, study_runs,
+                               study_spec)
+
+VALIDITY_DIR = "results/validity"
+VALIDITY_REPORT = "reports/validity.md"
+try:
+    VALIDITY_RUNS = {name: {run.run_id: run for run in study_runs(study_spec(
+                         name, study_file=VALIDITY_FILE))} for name in STUDY_NAMES}
+except (ValueError, OSError) as error:
+    raise WorkflowError(f"validity study file {VALIDITY_FILE}: {error}")
+VALIDITY_OPTIONS = f"--study-file {VALIDITY_FILE} --workdir {VALIDITY_DIR}"
+
+
+def validity_run_files(*names):
+    """The run files of the named studies."""
+    return [str(run_path(VALIDITY_DIR, run)) for name in names
+            for run in VALIDITY_RUNS[name].values()]
+
+
+rule validity_specimen:
+    output:
+        breakable=VALIDITY_DIR + "/{study}/specimens/{specimen}/breakable.nc",
+        unbreakable=VALIDITY_DIR + "/{study}/specimens/{specimen}/unbreakable.nc",
+    threads: THREADS
+    resources:
+        mem_mb=2000,
+        runtime=120,
+    log:
+        "logs/validity/{study}/specimens/{specimen}.log",
+    shell:
+        "NUMBA_NUM_THREADS={threads} {PYTHON} -m analysis validity prepare --study"
+        " {wildcards.study} --specimen {wildcards.specimen} {VALIDITY_OPTIONS} > {log} 2>&1"
+
+
+rule validity_run:
+    input:
+        lambda wildcards: str(specimen_path(
+            VALIDITY_DIR, wildcards.study, VALIDITY_RUNS[wildcards.study][wildcards.run].specimen,
+            VALIDITY_RUNS[wildcards.study][wildcards.run].kind)),
+    output:
+        VALIDITY_DIR + "/{study}/runs/{run}.nc",
+    threads: THREADS
+    resources:
+        mem_mb=4000,
+        runtime=720,
+    log:
+        "logs/validity/{study}/runs/{run}.log",
+    benchmark:
+        "benchmarks/validity/{study}/runs/{run}.tsv"
+    shell:
+        "NUMBA_NUM_THREADS={threads} {PYTHON} -m analysis validity run --study {wildcards.study}"
+        " --run {wildcards.run} {VALIDITY_OPTIONS} > {log} 2>&1"
+
+
+for _name in STUDY_NAMES:
+
+    rule:
+        name:
+            f"validity_{_name}"
+        input:
+            validity_run_files(_name),
+        params:
+            study=_name,
+        log:
+            f"logs/validity/report_{_name}.log",
+        shell:
+            "{PYTHON} -m analysis validity report --study {params.study} --workdir"
+            " {VALIDITY_DIR} --out {VALIDITY_REPORT} > {log} 2>&1"
+
+
+rule validity:
+    input:
+        validity_run_files(*STUDY_NAMES),
+    log:
+        "logs/validity/report.log",
+    shell:
+        "{PYTHON} -m analysis validity report --workdir {VALIDITY_DIR} --out {VALIDITY_REPORT}"
+        " > {log} 2>&1"

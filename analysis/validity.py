@@ -48,6 +48,7 @@ import contextlib
 import fcntl
 import json
 import math
+import os
 import re
 import sys
 from collections.abc import Mapping, Sequence
@@ -67,8 +68,9 @@ from .metrics import run_metrics
 __all__ = ["ANGLE_QUANTITIES", "CONVERGENCE_MIN_TOLERANCE", "CONVERGENCE_MAX_SE",
            "MEMBRANE_SHARE_LIMIT", "STUDIES", "STUDY_NAMES", "StudySpec", "ValidityRun",
            "convergence_verdict", "level_statistics", "load_study_file", "membrane_share",
-           "prepare_specimen", "reference_grains", "replace_sections", "run_config",
-           "run_quantities", "run_study", "size_overrides", "study_runs", "study_spec",
+           "parse_override", "prepare_specimen", "reference_grains", "replace_sections",
+           "run_config", "run_path", "run_quantities", "run_study", "size_overrides",
+           "specimen_path", "study_section", "study_runs", "study_spec",
            "study_table", "write_plan", "write_report_sections", "write_study_report"]
 
 STUDY_NAMES = ("size", "rate", "mesh", "boundary")
@@ -215,9 +217,10 @@ def load_study_file(path) -> dict:
     """Read a study file (YAML) and check its keys.
 
     The file may give, at the top level and per study under ``studies: {<name>: ...}``,
-    ``base_config`` (path), ``overrides`` (mapping of configuration keys), ``replicates``,
-    ``confining_pressure`` (Pa) and, per study only, ``levels``, ``kinds`` and (boundary)
-    ``membrane_share_limit``. A study's own keys win over the top-level ones.
+    ``base_config`` (path, relative to the study file's folder), ``overrides`` (mapping of
+    configuration keys), ``replicates``, ``confining_pressure`` (Pa) and, per study only,
+    ``levels``, ``kinds`` and (boundary) ``membrane_share_limit``. A study's own keys win over
+    the top-level ones.
 
     Returns
     -------
@@ -331,7 +334,12 @@ def study_spec(name: str, study_file=None, *, levels=None, kinds=None, confining
     merged.update(overrides or {})
     limit = _number(setting("membrane_share_limit", membrane_share_limit, MEMBRANE_SHARE_LIMIT),
                     "membrane_share_limit")
-    base = setting("base_config", base_config, None)
+    base = base_config
+    if base is None:
+        base = own.get("base_config", document.get("base_config"))
+        if base is not None and not os.path.isabs(base):
+            # A study file names its base configuration relative to itself.
+            base = os.path.normpath(os.path.join(os.path.dirname(study_file), base))
     return StudySpec(
         name=name, levels=_levels(name, setting("levels", levels, study.levels)),
         kinds=chosen_kinds,

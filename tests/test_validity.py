@@ -1,6 +1,9 @@
 """Validity studies: study specs, statistics and verdicts, the section-wise report, end to end."""
 
 import math
+import re
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -99,7 +102,9 @@ def test_study_file_and_flags(tmp_path):
         "studies:\n  rate: {levels: [2e-3, 1e-3], replicates: 4}\n  mesh: {kinds: [breakable]}\n")
     rate = study_spec("rate", study_file=study_file)
     assert rate.levels == (2e-3, 1e-3) and rate.replicates == 4  # the study's own keys win
-    assert rate.confining_pressure == 5e5 and rate.base_config == "config/tiny.yaml"
+    # relative to the study file's folder
+    assert rate.confining_pressure == 5e5 and rate.base_config == str(tmp_path / "config"
+                                                                        / "tiny.yaml")
     assert rate.overrides == {"biaxial.final_axial_strain": 0.05}
     mesh = study_spec("mesh", study_file=study_file, replicates=1, levels=[5, 7])
     assert mesh.replicates == 1 and mesh.levels == (5, 7) and mesh.kinds == ("breakable",)
@@ -244,6 +249,26 @@ def test_write_report_sections_is_atomic_and_preserving(tmp_path):
     fresh = tmp_path / "new" / "report.md"
     write_report_sections(fresh, {"Sample size": "x"}, preamble="# Title\n\n")
     assert fresh.read_text() == "# Title\n\n## Sample size\n\nx\n"
+
+
+def test_snakemake_validity_targets(tmp_path):
+    """The targets schedule one job per specimen and per run; the report runs last."""
+    study = tmp_path / "study.yaml"
+    study.write_text(f"base_config: {TINY}\nreplicates: 2\nstudies:\n"
+                     "  rate: {levels: [4e-3, 1e-3]}\n  mesh: {levels: [3, 4]}\n")
+    done = subprocess.run(
+        [sys.executable, "-m", "snakemake", "-s", str(ROOT / "Snakefile"), "--directory",
+         str(tmp_path), "-n", "--cores", "2", "validity_rate", "validity_mesh", "--config",
+         f"validity_file={study}"], capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    output = done.stdout + done.stderr
+    table = output[output.index("Job stats:"):]
+    counts = {m.group(1): int(m.group(2))
+              for m in re.finditer(r"^(\w+)\s+(\d+)$", table, flags=re.MULTILINE)}
+    # rate: one specimen per replicate for both rates and kinds; mesh: one per level and replicate
+    assert counts == {"validity_specimen": 2 + 4, "validity_run": 2 * 2 * 2 + 2 * 2,
+                      "validity_rate": 1, "validity_mesh": 1, "total": 20}
+    assert "results/validity/rate/runs/I0.001_breakable_r1.nc" in output
 
 
 # ------------------------------------------------------------------------------------------------
