@@ -50,6 +50,7 @@ import json
 import math
 import os
 import re
+import shlex
 import sys
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass, field
@@ -957,18 +958,31 @@ def _figure(spec: StudySpec, statistics: pd.DataFrame, path: Path) -> Path:
 def _command(spec: StudySpec) -> str:
     parts = ["python -m analysis validity run", f"--study {spec.name}"]
     if spec.base_config:
-        parts.append(f"--config {spec.base_config}")
+        parts.append(f"--config {shlex.quote(spec.base_config)}")
     parts.append("--levels " + " ".join(_level_text(spec, level) for level in spec.levels))
     parts.append(f"--sigma3 {spec.confining_pressure:g} --replicates {spec.replicates}")
     parts.append("--kinds " + " ".join(spec.kinds))
     for key, value in spec.overrides.items():
-        parts.append(f"--set {key}={json.dumps(value)}")
+        parts.append("--set " + shlex.quote(f"{key}={json.dumps(value)}"))
     return " ".join(parts)
 
 
-def study_section(spec: StudySpec, table: pd.DataFrame, figure_path: Path,
-                  figure_link: str) -> str:
-    """The Markdown body of one study's section (figure written to ``figure_path``)."""
+def study_section(spec: StudySpec, table: pd.DataFrame, figure_path: Path, figure_link: str,
+                  workdir="WORKDIR", out="REPORT") -> str:
+    """The Markdown body of one study's section (figure written to ``figure_path``).
+
+    Parameters
+    ----------
+    spec : StudySpec
+    table : pandas.DataFrame
+        One row per finished run (:func:`study_table`).
+    figure_path : path
+        Where the study's PNG figure is written.
+    figure_link : str
+        The figure's link in the Markdown (relative to the report).
+    workdir, out : str
+        Work folder and report named in the section's rerun commands.
+    """
     study = spec.study
     planned = len(study_runs(spec))
     name = study.axis_label.split(" (")[0]
@@ -979,12 +993,16 @@ def study_section(spec: StudySpec, table: pd.DataFrame, figure_path: Path,
              f"`{spec.base_config or 'package defaults'}`"
              + (f" with overrides `{json.dumps(spec.overrides)}`" if spec.overrides else "")
              + f". {len(table)} of {planned} runs finished.", "",
-             f"Rerun: `{_command(spec)} --workdir WORKDIR`, then "
-             f"`python -m analysis validity report --workdir WORKDIR --out REPORT`.", ""]
+             f"Rerun: `{_command(spec)} --workdir {workdir}`, then "
+             f"`python -m analysis validity report --workdir {workdir} --out {out}`.", ""]
     if table.empty:
         lines.append("No run has finished yet.")
         return "\n".join(lines)
     statistics = level_statistics(table)
+    # Kind by kind, each in ladder order.
+    order = [(spec.kinds.index(kind), spec.levels.index(level))
+             for kind, level in zip(statistics["kind"], statistics["level"])]
+    statistics = statistics.iloc[sorted(range(len(order)), key=order.__getitem__)]
     lines += [_statistics_table(spec, statistics, table), ""]
     if study.converged_end is not None:
         end = "two largest" if study.converged_end == "largest" else "two smallest"
@@ -1025,7 +1043,8 @@ def write_study_report(workdir, out, studies=STUDY_NAMES, printer=print) -> list
             continue
         figure = figures / f"{name}.png"
         sections[STUDIES[name].title] = study_section(
-            spec, table, figure, f"{figures.name}/{figure.name}")
+            spec, table, figure, f"{figures.name}/{figure.name}", workdir=str(workdir),
+            out=str(out))
         written.append(name)
         if printer is not None:
             printer(f"{name}: {len(table)} run(s) -> section '## {STUDIES[name].title}', "
