@@ -13,7 +13,7 @@ import pytest
 from analysis.cli import main
 from analysis.validity import (STUDY_NAMES, convergence_verdict, level_statistics,
                                membrane_share, reference_grains, replace_sections, run_config,
-                               size_overrides, study_runs, study_spec, write_plan,
+                               run_study, size_overrides, study_runs, study_spec, write_plan,
                                write_report_sections)
 from fdem_core.config import ConfigError, load_config
 
@@ -198,6 +198,16 @@ def test_membrane_share():
         membrane_share(strain, force, sigma_1[:2], volumetric, 0.1, 0.01)
 
 
+def test_unknown_run_and_empty_workdir(tmp_path, capsys):
+    spec = study_spec("mesh", replicates=1)
+    with pytest.raises(ValueError, match="epd4_unbreakable_r0"):  # the allowed ids are listed
+        run_study(spec, tmp_path, run_ids=["epd5_unbreakable_r0"])
+    out = tmp_path / "validity.md"
+    assert main(["validity", "report", "--workdir", str(tmp_path / "none"), "--out",
+                 str(out)]) == 1
+    assert not out.exists()
+
+
 # ------------------------------------------------------------------------------------------------
 # The section-preserving Markdown writer
 # ------------------------------------------------------------------------------------------------
@@ -330,3 +340,8 @@ def test_rate_study_end_to_end(tmp_path, capsys):
     figure = out.parent / "validity" / "rate.png"
     assert figure.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert "](validity/rate.png)" in text
+
+    # A run file made with other settings is kept, with a warning that names the key.
+    assert main([*arguments, "--set", "solver.record_every=100", "--run",
+                 "I0.005_unbreakable_r0"]) == 0
+    assert "other settings (solver.record_every)" in capsys.readouterr().out
