@@ -30,6 +30,7 @@ import numpy as np
 import xarray as xr
 
 from fdem_core.cohesive import CohesiveLaw, penalty_stiffness, traction_separation_path
+from fdem_core.generation import requested_sizes
 from fdem_core.parameters import parameters_from_config
 
 from .plotting import FigureFile, new_figure, save_figure
@@ -93,8 +94,9 @@ def cohesive_element_size(runs: Mapping[str, xr.Dataset], config: Mapping) -> fl
     The median over the CIEs of the first breakable run of ``sqrt((A_a + A_b) / 2)``, ``A_a`` and
     ``A_b`` the reference areas of the two elements a CIE joins (what
     :class:`fdem_core.simulation.Simulation` uses); without a breakable run, the equivalent
-    diameter of the box area shared by ``assembly.n_particles`` particles (or, with a gradation,
-    ``crushing.diameter``) over ``assembly.elements_per_diameter``.
+    diameter of the requested gradation's d50 (or, without one, of the box area shared by
+    ``assembly.n_particles`` particles; else ``crushing.diameter``) over
+    ``assembly.elements_per_diameter``.
     """
     for ds in runs.values():
         if "cie_elements" in ds.variables and ds.sizes.get("cie", 0) > 0:
@@ -103,7 +105,9 @@ def cohesive_element_size(runs: Mapping[str, xr.Dataset], config: Mapping) -> fl
             pair = ds["cie_elements"].values
             return float(np.median(np.sqrt(0.5 * (area[pair[:, 0]] + area[pair[:, 1]]))))
     assembly = config.get("assembly", {})
-    if assembly.get("n_particles"):
+    if assembly.get("gradation") is not None:
+        diameter = float(requested_sizes(assembly, (0.5,))[0])
+    elif assembly.get("n_particles"):
         diameter = math.sqrt(4.0 * assembly["width"] * assembly["height"]
                              / (math.pi * assembly["n_particles"]))
     else:

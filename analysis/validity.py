@@ -600,7 +600,9 @@ def _metrics(ds: xr.Dataset, analysis: Mapping) -> dict:
     records = {name: ds[name].values for name in
                ("axial_strain", "deviatoric_stress", "mobilized_friction_angle",
                 "volumetric_strain", "void_ratio")}
-    return run_metrics(records, analysis["residual_window"], analysis["dilatancy_window"])
+    return run_metrics(records, analysis["residual_window"], analysis["dilatancy_window"],
+                       peak_window=analysis["peak_window"],
+                       residual_dilatancy_tolerance=analysis["residual_dilatancy_tolerance"])
 
 
 def membrane_share(axial_strain, membrane_axial_force, sigma_1, volumetric_strain,

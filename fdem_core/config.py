@@ -530,6 +530,17 @@ def _cross_field_problems(cfg: dict) -> list[tuple[str, str]]:
                     f"{_fmt(passing[-1])} is not allowed: the last passing fraction must be 1",
                 )
 
+    if not any(key.startswith("assembly.gradation") for key, _ in problems):
+        # The grain count (from the box and the gradation, or n_particles equal grains) and its
+        # agreement with a given n_particles: refused here, before any step of a workflow.
+        # (Imported here: the generator itself raises ConfigError from this module.)
+        from .generation import expected_particle_count
+
+        try:
+            expected_particle_count(assembly)
+        except ConfigError as error:
+            problems.extend(error.problems or [("assembly", str(error))])
+
     final = biaxial["final_axial_strain"]
     snapshots = biaxial["snapshot_axial_strains"]
     for i, strain in enumerate(snapshots):

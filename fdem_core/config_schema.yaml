@@ -199,14 +199,15 @@ properties:
 
   assembly:
     description: >-
-      Generation of the loose assembly (Voronoi tessellation of a rectangular box, cells shrunk
-      about their centroids), its quad meshing, compaction by four servo-controlled rigid walls
-      and unloading to a seating pressure. Cross-field rules: seating_pressure <= 0.01 x the
+      Generation of the loose assembly (grains cut from a power tessellation of a rectangular
+      box, turned at random and scaled into their cells), its quad meshing, compaction by four
+      servo-controlled rigid walls to a load-bearing packing and unloading to a seating
+      pressure. Cross-field rules: seating_pressure <= 0.01 x the
       lowest biaxial confining pressure, and seating_pressure < compaction_pressure.
     type: object
     additionalProperties: false
-    required: [width, height, n_particles, gradation, lloyd_iterations, elements_per_diameter,
-               seed, replicates, target_void_ratio, compaction_pressure, compaction_friction, seating_pressure]
+    required: [width, height, n_particles, orientation, gradation, lloyd_iterations,
+               elements_per_diameter, seed, replicates, target_void_ratio, compaction_pressure, compaction_friction, seating_pressure]
     properties:
       width:
         description: >-
@@ -224,50 +225,71 @@ properties:
         default: 0.1
       n_particles:
         description: >-
-          Number of particles (Voronoi cells) generated in the box, used when `gradation` is
-          null; with a gradation the particle count follows from the box area and the
-          gradation, and this key is ignored. Unit: 1. Range: integer >= 1. Project default 40
-          (particles of about 10-20 mm in the default 0.1 m box), chosen empirically; see
-          DESIGN §9.
-        type: integer
+          Number of grains. Without a gradation: that many equal grains fill the box. With a
+          gradation the number of grains follows from the box area and the gradation (the box
+          area times the loose solid fraction, over the mean grain area of the gradation's number
+          distribution); a value given beside a gradation is a consistency check: it must agree
+          with that number within 5 %, else the request is refused before anything runs, naming
+          both (use a box that holds the count: the error message gives its size). Unit: 1.
+          Range: integer >= 1, or null. Project default null (the count follows from the box and
+          the gradation).
+        type: [integer, "null"]
         minimum: 1
-        default: 40
+        default: null
+      orientation:
+        description: >-
+          How the grains are cut from the power (Voronoi) tessellation of the box. `random`:
+          every grain is its cell turned by an independent uniform random angle and scaled to
+          the largest size that fits its cell (at most its target size), so neighbours do not
+          face each other with parallel edges; the loose cloud has a solid fraction of 0.40
+          (void ratio 1.5) and is compacted into a granular packing. `cell`: the cell shrunk in
+          place and turned by at most 20 degrees, which keeps the tessellation's parallel facing
+          edges and compacts into a jointed block mass (a jigsaw); kept only as a reference for
+          the fabric diagnostics, not for tests of granular behaviour. Allowed: random | cell.
+          Project default random.
+        type: string
+        enum: [random, cell]
+        default: random
       gradation:
         description: >-
-          Optional particle size distribution (equivalent diameters) for the generated seed
-          points. null means no gradation: `n_particles` cells of similar size. Cross-field
-          rules: d_min < d_max; for `table`, `sizes` and `passing` are required, of equal length
-          (>= 2), sizes strictly increasing within [d_min, d_max], passing non-decreasing and
-          ending at 1.
+          Particle size distribution (equivalent diameters, by mass passing) of the generated
+          grains; the number of grains follows from it and the box. null means no gradation:
+          `n_particles` equal grains. Cross-field rules: d_min < d_max; for `table`, `sizes`
+          and `passing` are required, of equal length (>= 2), sizes strictly increasing within
+          [d_min, d_max], passing non-decreasing and ending at 1. The assembly files record the
+          achieved d10, d50, d90, size spread and number of grains beside the requested d10,
+          d50, d90. Project default a Fuller curve (exponent 0.5) from 5 to 12.5 mm
+          (d_max / d_min = 2.5): graded rockfill scaled down, about 90 grains in the default box.
         type: [object, "null"]
-        default: null
+        default: {d_min: 0.005, d_max: 0.0125, curve: fuller, exponent: 0.5, sizes: null,
+                  passing: null}
         additionalProperties: false
         required: [d_min, d_max, curve, exponent, sizes, passing]
         properties:
           d_min:
             description: >-
               Smallest equivalent particle diameter. Unit: m. Range: > 0, < d_max. Project
-              default 0.01, chosen empirically; see DESIGN §9.
+              default 0.005.
             type: number
             exclusiveMinimum: 0
-            default: 0.01
+            default: 0.005
           d_max:
             description: >-
               Largest equivalent particle diameter. Unit: m. Range: > d_min. Project default
-              0.02, chosen empirically; see DESIGN §9.
+              0.0125.
             type: number
             exclusiveMinimum: 0
-            default: 0.02
+            default: 0.0125
           curve:
             description: >-
               Shape of the cumulative mass fraction passing P(d) between d_min and d_max.
               `uniform`: P linear in d. `fuller`: Fuller curve truncated at d_min,
               P = (d^n - d_min^n) / (d_max^n - d_min^n) with n = `exponent`. `table`: piecewise
               linear through the points (`sizes`, `passing`). Allowed: uniform | fuller | table.
-              Project default uniform.
+              Project default fuller.
             type: string
             enum: [uniform, fuller, table]
-            default: uniform
+            default: fuller
           exponent:
             description: >-
               Fuller exponent n (used by `curve: fuller` only). Unit: 1. Range: > 0. Project
@@ -328,19 +350,21 @@ properties:
         default: 1
       target_void_ratio:
         description: >-
-          Compaction stops when the void ratio e = (A - A_solid) / A_solid (A the area inside the
-          walls) reaches this value; the walls then stand, the particles are brought to rest and
-          walls carrying more than the seating pressure back off. A low-friction packing may
-          still flow at the target (it then carries less than the seating pressure, which the
-          command reports; a higher compaction_friction makes it load-bearing there). If the
+          Optional void ratio e = (A - A_solid) / A_solid (A the area inside the walls) at which
+          compaction stops. null (the default) compacts the assembly until it is at rest under
+          the compaction pressure (every wall within 2 % of it, kinetic energy below 1e-4 of the
+          stored elastic energy), which always gives a load-bearing packing, then unloads it to
+          the seating pressure. With a value the walls stop at that void ratio, the particles
+          are brought to rest and walls carrying more than the seating pressure back off; if the
           assembly comes to rest under the compaction pressure above the target, the
           inter-particle friction is lowered step by step (the usual DEM technique) until it
-          gets there; null compacts to rest under the compaction pressure. Unit: 1. Range: > 0
-          and below the loose assembly's void ratio. Project default 0.2, chosen empirically;
-          see DESIGN §9.
+          gets there. A target looser than the packing jams at the compaction friction gives a
+          packing that does not carry the seating pressure: the compacted file records
+          `load_bearing` = 0 and the command says so. Unit: 1. Range: > 0 and below the loose
+          assembly's void ratio, or null. Project default null.
         type: [number, "null"]
         exclusiveMinimum: 0
-        default: 0.2
+        default: null
       compaction_pressure:
         description: >-
           Largest wall pressure applied by the servo-controlled walls during compaction. Unit: Pa.

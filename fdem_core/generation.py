@@ -64,6 +64,7 @@ from numbers import Integral, Real
 import numpy as np
 from scipy import sparse
 from scipy.sparse.linalg import spsolve
+from scipy.optimize import linprog
 from scipy.spatial import cKDTree
 
 from .config import ConfigError
@@ -73,6 +74,8 @@ from .meshing import mesh_polygon, quality_summary
 __all__ = [
     "MAX_CELL_FRACTION",
     "MAX_ELONGATION",
+    "ORIENTATIONS",
+    "RANDOM_SOLID_FRACTION",
     "MERGE_FRACTION",
     "SEED_RADIUS_FACTOR",
     "SHARP_ANGLE",
@@ -80,16 +83,29 @@ __all__ = [
     "STRAIGHT_ANGLE",
     "ParticleSet",
     "assembly_quality",
+    "box_for_particle_count",
+    "expected_particle_count",
     "generate_particles",
+    "loose_solid_fraction",
     "loose_void_ratio",
     "mass_passing",
+    "requested_sizes",
     "mesh_particles",
     "target_diameters",
 ]
 
-#: Nominal linear shrink factor from a cell to its particle. The target sizes fill
-#: ``SHRINK_FACTOR^2`` of the box: solid fraction 0.81, loose void ratio 1/0.81 - 1 = 0.235.
+#: Nominal linear shrink factor from a cell to its particle in the ``cell`` orientation mode.
+#: The target sizes fill ``SHRINK_FACTOR^2`` of the box: solid fraction 0.81, loose void ratio
+#: 1/0.81 - 1 = 0.235.
 SHRINK_FACTOR = 0.9
+#: Solid fraction of the loose assembly in the ``random`` orientation mode (void ratio 1.5).
+#: A power cell turned by a random angle fits inside itself only when scaled down to about 0.6
+#: to 0.75 of its size (less for elongated cells); at a solid fraction of 0.40 (particle over
+#: cell diameter 0.63) nearly every grain reaches its target size after the cell areas are
+#: refitted, and the cloud is as loose as a random sequential addition of polygons.
+RANDOM_SOLID_FRACTION = 0.40
+#: Orientation modes of the generated grains (``assembly.orientation``).
+ORIENTATIONS = ("random", "cell")
 #: Seed disc radius over half the target diameter. Small enough that random sequential addition
 #: succeeds easily (disc coverage 0.4 of the box), large enough to keep the points of large
 #: particles well apart, so that the fitted power cells come out compact.
@@ -134,6 +150,14 @@ _AREA_TOLERANCE = 0.01
 _NEWTON_ITERATIONS = 30
 # Sweeps of local Lloyd steps around thin cells.
 _REPAIR_SWEEPS = 8
+# Random orientation: refits of the cell areas until every grain reaches its target diameter
+# within _FIT_TOLERANCE (relative); a grain still short after the last refit keeps the largest
+# size that fits its cell (the achieved gradation is recorded by the assembly command).
+_FIT_ITERATIONS = 10
+_FIT_TOLERANCE = 0.005
+# A grain given with a gradation may differ from the count the box and gradation give by this
+# fraction (rounding, and a user's rough count) before the request is refused as inconsistent.
+_COUNT_TOLERANCE = 0.05
 # Chamfer length at a sharp corner, in target element sizes along the new edge.
 _CHAMFER_EDGE = 1.0
 
@@ -308,6 +332,99 @@ def _inverse_number(u, sizes, cumulative):
     return 1.0 / (1.0 / a - fraction * (1.0 / a - 1.0 / b))
 
 
+def _orientation(assembly):
+    orientation = assembly.get("orientation", "random")
+    if orientation not in ORIENTATIONS:
+        _fail("assembly.orientation", f"{orientation!r} is not allowed; allowed: "
+              f"{', '.join(ORIENTATIONS)}")
+    return orientation
+
+
+def loose_solid_fraction(assembly_config) -> float:
+    """Solid fraction of the loose assembly that the target sizes fill, 1.
+
+    ``RANDOM_SOLID_FRACTION`` for randomly turned grains, ``SHRINK_FACTOR^2`` for cells shrunk in
+    place (``assembly.orientation``).
+    """
+    assembly = _assembly_section(assembly_config)
+    if _orientation(assembly) == "random":
+        return RANDOM_SOLID_FRACTION
+    return SHRINK_FACTOR**2
+
+
+def _graded_count(assembly, gradation, width, height):
+    """Expected grain count of a gradation in the box (unrounded) and the number table."""
+    sizes, passing = _mass_curve(gradation)
+    cumulative, total = _number_table(sizes, passing)
+    mean_area = math.pi / (4.0 * total)
+    return loose_solid_fraction(assembly) * width * height / mean_area, sizes, cumulative
+
+
+def expected_particle_count(assembly_config) -> int:
+    """Number of grains the generator makes for an ``assembly`` section, without making them.
+
+    With a gradation: the box area times the loose solid fraction over the mean grain area of
+    the gradation's number distribution (rounded); without one: ``n_particles``.
+
+    Raises
+    ------
+    ConfigError (a ValueError)
+        As :func:`target_diameters`, whose checks it runs.
+    """
+    return len(target_diameters(assembly_config, np.random.default_rng(0)))
+
+
+def requested_sizes(assembly_config, fractions) -> np.ndarray:
+    """Sizes (m) below which the requested gradation puts each mass fraction.
+
+    The inverse of the sieve curve ``P(d)`` of ``assembly.gradation`` (piecewise linear between
+    its knots), e.g. ``fractions = (0.1, 0.5, 0.9)`` for the requested d10, d50, d90, which the
+    assembly command records beside the achieved ones.
+
+    Raises
+    ------
+    ConfigError (a ValueError)
+        Without a gradation, or for an invalid one.
+    """
+    assembly = _assembly_section(assembly_config)
+    gradation = assembly.get("gradation")
+    if gradation is None:
+        _fail("assembly.gradation", "null: equal grains have no sieve curve to invert")
+    sizes, passing = _mass_curve(gradation)
+    fractions = np.asarray(fractions, dtype=np.float64)
+    if not np.all((fractions >= 0.0) & (fractions <= 1.0)):
+        raise ValueError("fractions must lie in [0, 1]")
+    # np.interp needs increasing abscissae: a flat stretch of the curve (no mass between two
+    # sieves) keeps its first size.
+    keep = np.concatenate(([True], np.diff(passing) > 0.0))
+    return np.interp(fractions, passing[keep], sizes[keep])
+
+
+def box_for_particle_count(assembly_config, n_particles: int) -> tuple[float, float]:
+    """Box ``(width, height)`` (m) whose area holds ``n_particles`` grains of the gradation.
+
+    The aspect ratio of ``assembly.width`` / ``assembly.height`` is kept; the box is scaled so
+    that :func:`expected_particle_count` is ``n_particles`` (to rounding). This is how a study of
+    specimen size sets its ladder of grain counts at a fixed gradation.
+
+    Raises
+    ------
+    ConfigError (a ValueError)
+        Without a gradation (the count then is ``n_particles`` itself), or for ``n_particles`` < 1.
+    """
+    assembly = _assembly_section(assembly_config)
+    gradation = assembly.get("gradation")
+    if gradation is None:
+        _fail("assembly.gradation", "null: a box follows from a grain count only for a "
+              "gradation")
+    if isinstance(n_particles, bool) or not isinstance(n_particles, Integral) or n_particles < 1:
+        _fail("n_particles", f"{n_particles!r} is not allowed; allowed: an integer >= 1")
+    width, height = _box_size(assembly)
+    expected, _, _ = _graded_count(assembly, gradation, width, height)
+    scale = math.sqrt(n_particles / expected)
+    return width * scale, height * scale
+
+
 def target_diameters(assembly_config, rng):
     """Target equivalent diameters of the particles of one assembly.
 
@@ -318,7 +435,10 @@ def target_diameters(assembly_config, rng):
         ``gradation`` (``d_min``, ``d_max`` in m; ``curve``: ``uniform`` (mass passing linear in
         d), ``fuller`` (``P = (d^n - d_min^n) / (d_max^n - d_min^n)``, n = ``exponent``) or
         ``table`` (piecewise linear through ``sizes``, ``passing``)) or, when ``gradation`` is
-        null, ``n_particles``.
+        null, ``n_particles`` equal grains. With a gradation the number of grains follows from
+        the box and the gradation; an ``n_particles`` given beside it must agree with that
+        number within 5 % (a consistency check of the request, see
+        :func:`box_for_particle_count`), else the request is refused.
     rng : numpy.random.Generator
         Source of the stratified draws (not used without a gradation).
 
@@ -326,22 +446,28 @@ def target_diameters(assembly_config, rng):
     -------
     ndarray of float64, shape (n_particles,)
         Equivalent diameters, ascending, m. With a gradation their mass (area) passing curve
-        follows ``P(d)`` and their total area is about ``SHRINK_FACTOR^2`` times the box area.
+        follows ``P(d)``; their total area is the box area times
+        :func:`loose_solid_fraction`.
 
     Raises
     ------
     ConfigError (a ValueError)
-        For a non-positive or inconsistent size, a malformed table, ``n_particles < 1``, a
-        particle that cannot fit the box or a gradation that needs more than 50,000 particles.
-        The message names the key and the allowed range.
+        For a non-positive or inconsistent size, a malformed table, ``n_particles < 1``, neither
+        a gradation nor ``n_particles``, an ``n_particles`` that disagrees with the box and the
+        gradation, a particle that cannot fit the box or a gradation that needs more than
+        50,000 particles. The message names the keys and the allowed range.
     """
     assembly = _assembly_section(assembly_config)
     width, height = _box_size(assembly)
-    solid_area = SHRINK_FACTOR**2 * width * height
+    solid_area = loose_solid_fraction(assembly) * width * height
     side = min(width, height)
     largest_allowed = side / SEED_RADIUS_FACTOR
     gradation = assembly.get("gradation")
     if gradation is None:
+        if assembly.get("n_particles") is None:
+            _fail("assembly.n_particles", "null is not allowed without assembly.gradation: give "
+                  "a gradation (the grain count then follows from the box) or a number of "
+                  "equal grains")
         n_particles = _integer(assembly, "n_particles", "assembly", 1)
         diameter = math.sqrt(4.0 * solid_area / (math.pi * n_particles))
         if diameter > largest_allowed:
@@ -353,21 +479,29 @@ def target_diameters(assembly_config, rng):
                   f"allowed: n_particles >= {fewest}")
         return np.full(n_particles, diameter)
 
-    sizes, passing = _mass_curve(gradation)
+    expected, sizes, cumulative = _graded_count(assembly, gradation, width, height)
     d_max = float(gradation["d_max"])
     if d_max > largest_allowed:
         _fail("assembly.gradation.d_max",
               f"{d_max:g} m is not allowed: the largest particle must fit the "
               f"{width:g} m x {height:g} m box; allowed: d_max <= min(assembly.width, "
               f"assembly.height) / {SEED_RADIUS_FACTOR:g} = {largest_allowed:g} m")
-    cumulative, total = _number_table(sizes, passing)
-    mean_area = math.pi / (4.0 * total)
-    expected = solid_area / mean_area
     if expected > _MAX_PARTICLES:
         _fail("assembly.gradation.d_min",
               f"the gradation needs about {expected:.0f} particles to fill the box; allowed: at "
               f"most {_MAX_PARTICLES} (raise d_min or use a smaller box)")
     n_particles = max(1, int(round(expected)))
+    requested = assembly.get("n_particles")
+    if requested is not None:
+        count = _integer(assembly, "n_particles", "assembly", 1)
+        if abs(count - expected) > max(1.0, _COUNT_TOLERANCE * expected):
+            scale = math.sqrt(count / expected)
+            _fail("assembly.n_particles",
+                  f"{count} is inconsistent with assembly.gradation and the {width:g} m x "
+                  f"{height:g} m box (assembly.width, assembly.height), which hold "
+                  f"{n_particles} grains; allowed: n_particles null (the count follows from "
+                  f"the box), about {n_particles}, or a box of {width * scale:.4g} m x "
+                  f"{height * scale:.4g} m for {count} grains")
     u = (np.arange(n_particles) + rng.random(n_particles)) / n_particles
     return np.sort(_inverse_number(u, sizes, cumulative))
 
@@ -736,44 +870,138 @@ def generate_particles(config, seed=None, *, lloyd_iterations=0):
     width, height = _box_size(assembly)
     key = "assembly.gradation" if assembly.get("gradation") is not None else "assembly.n_particles"
 
+    orientation = _orientation(assembly)
     rng = np.random.default_rng(seed)
     targets = target_diameters(assembly, rng)
     radii = 0.5 * SEED_RADIUS_FACTOR * targets
     # Largest first: the big discs are placed while there is room for them.
     order = np.argsort(-targets, kind="stable")
     centres = np.empty((len(targets), 2))
+    if orientation == "random":
+        # The seed discs cover SEED_RADIUS_FACTOR^2 times the (smaller) solid fraction: scaled up
+        # to the cells' share so that large particles' points stay well apart.
+        radii = radii / math.sqrt(RANDOM_SOLID_FRACTION) * SHRINK_FACTOR
     centres[order] = _place_discs(radii[order], width, height, rng, key)
     box = (0.0, 0.0, width, height)
-    # Each cell gets the area its particle needs at the nominal shrink factor; the stratified
-    # draw fills the box to within round-off of that, the rescaling makes the sum exact.
-    target_areas = 0.25 * math.pi * (targets / SHRINK_FACTOR) ** 2
-    target_areas *= width * height / float(np.sum(target_areas))
-    # The disjoint seed discs (w = r^2) give every cell its disc, a valid start for the fit.
-    weights, cells, labels = _fit_weights(centres, radii**2, target_areas, box)
+    if orientation == "cell":
+        polygons = _in_cell_particles(centres, radii, targets, box, per_diameter,
+                                      lloyd_iterations, rng)
+    else:
+        polygons = _random_particles(centres, radii, targets, box, per_diameter,
+                                     lloyd_iterations, rng)
+    diameters = np.array([math.sqrt(4.0 * _area_centroid(p)[0] / math.pi) for p in polygons])
+    return ParticleSet(polygons=polygons, diameters=diameters, target_diameters=targets,
+                       box=box, seed=seed)
+
+
+def _cells(centres, weights, target_areas, box, lloyd_iterations):
+    """Fitted power cells, Lloyd sweeps and thin-cell repair (module docstring, step 3)."""
+    weights, cells, labels = _fit_weights(centres, weights, target_areas, box)
     for _ in range(int(lloyd_iterations)):
         centres = np.array([_area_centroid(cell)[1] for cell in cells])
         weights, cells, labels = _fit_weights(centres, weights, target_areas, box)
     centres, weights, cells = _repair_thin_cells(centres, weights, cells, labels, target_areas,
                                                  box)
+    return centres, weights, cells
 
+
+def _clean_cell(cell, target, per_diameter):
+    """The cell cleaned for a particle of diameter about ``target`` (module docstring, step 4)."""
+    cell_area, _ = _area_centroid(cell)
+    cell_diameter = math.sqrt(4.0 * cell_area / math.pi)
+    factor = min(target / cell_diameter, MAX_CELL_FRACTION)
+    element_size = factor * cell_diameter / per_diameter
+    # Thresholds on the cell are the particle's divided by the shrink factor.
+    return _clean_polygon(cell, MERGE_FRACTION * element_size / factor,
+                          _CHAMFER_EDGE * element_size / factor)
+
+
+def _in_cell_particles(centres, radii, targets, box, per_diameter, lloyd_iterations, rng):
+    """Cells shrunk about their centroids and turned by at most ``MAX_TURN`` (a jigsaw).
+
+    The ``cell`` orientation mode: neighbours keep the parallel facing edges of the
+    tessellation. Kept as the reference against which the fabric of the ``random`` mode is
+    checked; not for tests of granular behaviour.
+    """
+    width, height = box[2] - box[0], box[3] - box[1]
+    # Each cell gets the area its particle needs at the nominal shrink factor; the stratified
+    # draw fills the box to within round-off of that, the rescaling makes the sum exact.
+    target_areas = 0.25 * math.pi * (targets / SHRINK_FACTOR) ** 2
+    target_areas *= width * height / float(np.sum(target_areas))
+    # The disjoint seed discs (w = r^2) give every cell its disc, a valid start for the fit.
+    _, _, cells = _cells(centres, radii**2, target_areas, box, lloyd_iterations)
     polygons = []
-    diameters = np.empty(len(targets))
-    for i, (cell, target) in enumerate(zip(cells, targets)):
-        cell_area, _ = _area_centroid(cell)
-        cell_diameter = math.sqrt(4.0 * cell_area / math.pi)
-        factor = min(target / cell_diameter, MAX_CELL_FRACTION)
-        element_size = factor * cell_diameter / per_diameter
-        # Thresholds on the cell are the particle's divided by the shrink factor.
-        cleaned = _clean_polygon(cell, MERGE_FRACTION * element_size / factor,
-                                 _CHAMFER_EDGE * element_size / factor)
+    for cell, target in zip(cells, targets):
+        cleaned = _clean_cell(cell, target, per_diameter)
         area, centroid = _area_centroid(cleaned)
         factor = min(target / math.sqrt(4.0 * area / math.pi), MAX_CELL_FRACTION)
         particle = centroid + factor * (cleaned - centroid)
-        particle = _turn_within(particle, centroid, cell, rng.uniform(-1.0, 1.0) * MAX_TURN)
-        polygons.append(particle)
-        diameters[i] = math.sqrt(4.0 * _area_centroid(particle)[0] / math.pi)
-    return ParticleSet(polygons=polygons, diameters=diameters, target_diameters=targets,
-                       box=box, seed=seed)
+        polygons.append(_turn_within(particle, centroid, cell,
+                                     rng.uniform(-1.0, 1.0) * MAX_TURN))
+    return polygons
+
+
+def _largest_turned_fit(polygon, cell, angle):
+    """Largest copy of ``polygon`` turned by ``angle`` (rad) that fits the convex ``cell``.
+
+    The copy is ``t + s R(angle) (polygon - c)`` with ``c`` the polygon's centroid; it lies in
+    the cell iff every corner lies on the inner side of every cell edge, which is linear in the
+    translation ``t`` and the scale ``s``: the largest ``s`` is one small linear programme.
+
+    Returns
+    -------
+    (scale, translation, relative) : (float, ndarray (2,), ndarray (k, 2))
+        ``s``, ``t`` and the turned corners relative to the centroid, ``R (polygon - c)``; every
+        scale in ``[0, s]`` at that translation fits too (``t`` is inside the cell).
+    """
+    _, centroid = _area_centroid(polygon)
+    c, s = math.cos(angle), math.sin(angle)
+    relative = (polygon - centroid) @ np.array([[c, s], [-s, c]])
+    edges = np.roll(cell, -1, axis=0) - cell
+    normals = np.column_stack((edges[:, 1], -edges[:, 0]))  # outward, counter-clockwise cell
+    bounds = np.sum(normals * cell, axis=1)
+    k = len(relative)
+    lhs = np.column_stack((np.repeat(normals, k, axis=0), (normals @ relative.T).reshape(-1)))
+    result = linprog(np.array([0.0, 0.0, -1.0]), A_ub=lhs, b_ub=np.repeat(bounds, k),
+                     bounds=[(None, None), (None, None), (0.0, None)], method="highs")
+    if not result.success:  # a degenerate cell: keep the polygon where it is, unscaled
+        return 0.0, centroid, relative
+    return float(result.x[2]), result.x[:2].copy(), relative
+
+
+def _random_particles(centres, radii, targets, box, per_diameter, lloyd_iterations, rng):
+    """Grains turned by independent uniform angles, each scaled to fit its own cell.
+
+    The ``random`` orientation mode. Every grain gets an angle in [0, 2 pi) drawn before any
+    geometry is known, so its orientation is independent of its neighbours'; its cell (cleaned)
+    is turned by that angle and placed at the largest scale that fits the cell, capped at the
+    target diameter and at ``MAX_CELL_FRACTION`` of that largest fit (a gap always opens). A
+    grain whose cell is too small for its target when turned has its cell area raised and all
+    cells are refitted (up to ``_FIT_ITERATIONS`` times), so the gradation is kept.
+    """
+    width, height = box[2] - box[0], box[3] - box[1]
+    angles = rng.uniform(0.0, 2.0 * math.pi, len(targets))
+    fit = np.full(len(targets), math.sqrt(RANDOM_SOLID_FRACTION))
+    weights = radii**2
+    points = centres
+    for iteration in range(_FIT_ITERATIONS):
+        target_areas = 0.25 * math.pi * (targets / fit) ** 2
+        target_areas *= width * height / float(np.sum(target_areas))
+        points, weights, cells = _cells(points, weights, target_areas, box,
+                                        lloyd_iterations if iteration == 0 else 0)
+        polygons, achieved = [], np.empty(len(targets))
+        for i, (cell, target) in enumerate(zip(cells, targets)):
+            cleaned = _clean_cell(cell, target, per_diameter)
+            largest, translation, relative = _largest_turned_fit(cleaned, cell, angles[i])
+            diameter = math.sqrt(4.0 * _area_centroid(cleaned)[0] / math.pi)
+            scale = min(target / diameter, MAX_CELL_FRACTION * largest)
+            polygons.append(translation + scale * relative)
+            achieved[i] = scale * diameter
+        short = achieved < (1.0 - _FIT_TOLERANCE) * targets
+        if not short.any():
+            break
+        fit[short] *= achieved[short] / targets[short]
+    return polygons
 
 
 def _turn_within(polygon, centre, cell, angle):

@@ -15,8 +15,11 @@ from fdem_core.assembly_io import read_assembly
 from fdem_core.compaction import solid_area, void_ratio
 
 ROOT = Path(__file__).resolve().parents[1]
-TINY = {"assembly": {"width": 0.045, "height": 0.045, "n_particles": 9,
-                     "elements_per_diameter": 4, "target_void_ratio": 0.2, "replicates": 2}}
+# Nine equal grains cut from their cells in place (the ``cell`` orientation): a tiny specimen
+# that compacts to a target void ratio in seconds; the commands are what is tested here.
+TINY = {"assembly": {"width": 0.045, "height": 0.045, "gradation": None, "n_particles": 9,
+                     "orientation": "cell", "elements_per_diameter": 4,
+                     "target_void_ratio": 0.2, "replicates": 2}}
 
 
 def run(*args, cwd):

@@ -79,7 +79,7 @@ def test_design_section_8_keys_are_all_present():
             "damping_ratio",
         },
         "assembly": {
-            "width", "height", "n_particles", "gradation", "lloyd_iterations",
+            "width", "height", "n_particles", "orientation", "gradation", "lloyd_iterations",
             "elements_per_diameter", "seed",
             "replicates", "target_void_ratio", "compaction_pressure", "compaction_friction",
             "seating_pressure",
@@ -135,7 +135,10 @@ def test_defaults_validate_and_match_design_section_9():
     assert cfg["analysis"]["peak_window"] == 0.0025
     assert cfg["analysis"]["residual_dilatancy_tolerance"] == 3.0
     assert cfg["assembly"]["elements_per_diameter"] == 6
-    assert cfg["assembly"]["n_particles"] == 40 and cfg["assembly"]["gradation"] is None
+    assert cfg["assembly"]["n_particles"] is None and cfg["assembly"]["orientation"] == "random"
+    assert cfg["assembly"]["gradation"] == {"d_min": 0.005, "d_max": 0.0125, "curve": "fuller",
+                                            "exponent": 0.5, "sizes": None, "passing": None}
+    assert cfg["assembly"]["target_void_ratio"] is None
     assert cfg["assembly"]["seating_pressure"] <= 0.01 * min(cfg["biaxial"]["confining_pressures"])
     assert cfg["crushing"] == {
         "shape": "disc", "diameter": 0.015, "n_sides": 8, "elements_per_diameter": 8,
@@ -154,7 +157,8 @@ def test_defaults_validate_and_match_design_section_9():
 
 def test_number_types_are_normalised():
     cfg = load_config(
-        overrides={"material.youngs_modulus": 20000000000, "assembly.n_particles": 25.0}
+        overrides={"material.youngs_modulus": 20000000000, "assembly.gradation": None,
+                   "assembly.n_particles": 25.0}
     )
     assert type(cfg["material"]["youngs_modulus"]) is float
     assert type(cfg["assembly"]["n_particles"]) is int and cfg["assembly"]["n_particles"] == 25
@@ -207,7 +211,7 @@ def test_yaml_file_round_trip(tmp_path):
     assert not [p for p in tmp_path.iterdir() if p.name != "config.yaml"]  # no temporary left
     loaded = load_config(path)
     assert loaded == cfg
-    assert loaded["assembly"]["gradation"]["d_max"] == 0.02  # default of the optional object
+    assert loaded["assembly"]["gradation"]["d_max"] == 0.0125  # the default gradation's
     assert yaml.safe_load(text) == cfg  # plain YAML, readable by any YAML library
 
 
@@ -400,7 +404,8 @@ def test_cross_field_rules_name_the_key(overrides, key):
 
 
 def test_valid_tabulated_gradation_is_accepted():
-    table = {"curve": "table", "sizes": [0.01, 0.015, 0.02], "passing": [0.0, 0.4, 1.0]}
+    table = {"curve": "table", "d_min": 0.01, "d_max": 0.02, "sizes": [0.01, 0.015, 0.02],
+             "passing": [0.0, 0.4, 1.0]}
     cfg = load_config(overrides={"assembly.gradation": table})
     assert cfg["assembly"]["gradation"]["passing"] == [0.0, 0.4, 1.0]
 

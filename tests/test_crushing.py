@@ -36,8 +36,8 @@ RECORDS = ("step", "time", "platen_displacement", "platen_force", "broken_cie",
 DISC = {"crushing": {"shape": "disc", "diameter": 0.015, "elements_per_diameter": 8,
                      "final_displacement": 1.5e-4}}
 STRENGTHS = (2.5e6, 5e6, 10e6)
-TINY_ASSEMBLY = {"assembly": {"width": 0.045, "height": 0.045, "n_particles": 9,
-                              "elements_per_diameter": 4}}
+TINY_ASSEMBLY = {"assembly": {"width": 0.045, "height": 0.045, "gradation": None,
+                              "n_particles": 9, "elements_per_diameter": 4}}
 
 
 def _disc_config(tensile_strength):

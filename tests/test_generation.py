@@ -16,13 +16,18 @@ from scipy.spatial import cKDTree
 
 from fdem_core.config import ConfigError, load_config
 from fdem_core.generation import (
+    RANDOM_SOLID_FRACTION,
     SHRINK_FACTOR,
     ParticleSet,
     assembly_quality,
+    box_for_particle_count,
+    expected_particle_count,
     generate_particles,
+    loose_solid_fraction,
     loose_void_ratio,
     mass_passing,
     mesh_particles,
+    requested_sizes,
     target_diameters,
 )
 
@@ -89,8 +94,11 @@ def separation(a, b):
 
 
 def config(gradation=None, size=0.1, **assembly):
+    """A validated configuration; equal grains (no gradation) are 40 unless told otherwise."""
     overrides = {"assembly.gradation": gradation, "assembly.width": size,
                  "assembly.height": size}
+    if gradation is None:
+        overrides["assembly.n_particles"] = 40
     overrides.update({f"assembly.{key}": value for key, value in assembly.items()})
     return load_config(overrides=overrides)
 
@@ -122,15 +130,17 @@ def test_separation_reference_detects_overlap():
 
 
 @pytest.mark.parametrize(
-    "gradation, seed, lloyd",
-    [(None, 0, 0), (None, 1, 2), (UNIFORM, 2, 0), (FULLER, 3, 0), (TABLE, 4, 1)],
-    ids=["equal", "equal-lloyd", "uniform", "fuller", "table-lloyd"],
+    "gradation, seed, lloyd, orientation",
+    [(None, 0, 0, "random"), (None, 1, 2, "random"), (UNIFORM, 2, 0, "random"),
+     (FULLER, 3, 0, "random"), (TABLE, 4, 1, "random"), (FULLER, 3, 0, "cell")],
+    ids=["equal", "equal-lloyd", "uniform", "fuller", "table-lloyd", "fuller-cell"],
 )
-def test_polygons_convex_disjoint_and_inside_the_box(gradation, seed, lloyd):
-    particles = generate_particles(config(gradation, size=0.12), seed=seed,
-                                   lloyd_iterations=lloyd)
+def test_polygons_convex_disjoint_and_inside_the_box(gradation, seed, lloyd, orientation):
+    size = 0.12 if orientation == "cell" else 0.17
+    particles = generate_particles(config(gradation, size=size, orientation=orientation),
+                                   seed=seed, lloyd_iterations=lloyd)
     x_min, y_min, x_max, y_max = particles.box
-    assert (x_min, y_min, x_max, y_max) == (0.0, 0.0, 0.12, 0.12)
+    assert (x_min, y_min, x_max, y_max) == (0.0, 0.0, size, size)
     centres, radii = [], []
     for polygon, diameter in zip(particles.polygons, particles.diameters):
         assert polygon.dtype == np.float64 and polygon.ndim == 2 and polygon.shape[1] == 2
@@ -153,12 +163,13 @@ def test_polygons_convex_disjoint_and_inside_the_box(gradation, seed, lloyd):
         centre = polygon.mean(axis=0)
         centres.append(centre)
         radii.append(np.max(np.hypot(*(polygon - centre).T)))
-    # Every pair whose circumscribed circles meet is a neighbouring pair to test.
+    # Every pair whose circumscribed circles come within half a diameter (a loose cloud's gaps)
+    # is a neighbouring pair to test.
     tree = cKDTree(np.array(centres))
-    pairs = tree.query_pairs(2.0 * max(radii))
+    pairs = tree.query_pairs(3.0 * max(radii))
     tested, smallest = 0, math.inf
     for i, j in pairs:
-        if math.dist(centres[i], centres[j]) <= radii[i] + radii[j]:
+        if math.dist(centres[i], centres[j]) <= 1.5 * (radii[i] + radii[j]):
             gap = separation(particles.polygons[i], particles.polygons[j])
             smallest = min(smallest, gap / min(particles.diameters[i], particles.diameters[j]))
             tested += 1
@@ -166,22 +177,35 @@ def test_polygons_convex_disjoint_and_inside_the_box(gradation, seed, lloyd):
     assert smallest > 1e-3  # disjoint, with an open gap
 
 
-def test_void_ratio_of_the_loose_assembly():
-    particles = generate_particles(config(UNIFORM, size=0.2), seed=5)
+@pytest.mark.parametrize("orientation, solid_fraction",
+                         [("random", RANDOM_SOLID_FRACTION), ("cell", SHRINK_FACTOR**2)])
+def test_void_ratio_of_the_loose_assembly(orientation, solid_fraction):
+    particles = generate_particles(config(UNIFORM, size=0.2, orientation=orientation), seed=5)
     solid = sum(shoelace(polygon) for polygon in particles.polygons)
     box_area = 0.2 * 0.2
     assert loose_void_ratio(particles) == pytest.approx((box_area - solid) / solid, rel=1e-12)
-    # Cells take the box; particles are cells shrunk by about SHRINK_FACTOR.
-    assert loose_void_ratio(particles) == pytest.approx(1.0 / SHRINK_FACTOR**2 - 1.0, abs=0.02)
+    # The target sizes fill the mode's solid fraction of the box; every grain reaches its
+    # target but for a few that keep the largest size their cell allows.
+    assert loose_void_ratio(particles) == pytest.approx(1.0 / solid_fraction - 1.0, abs=0.03)
+    assert loose_solid_fraction(config(UNIFORM, orientation=orientation)) == solid_fraction
 
 
 # ------------------------------------------------------------------------------------------------
 # Gradation
 # ------------------------------------------------------------------------------------------------
-@pytest.mark.parametrize("gradation", [UNIFORM, FULLER, TABLE], ids=["uniform", "fuller", "table"])
-def test_d10_d50_d90_follow_the_requested_gradation(gradation):
-    particles = generate_particles(config(gradation, size=0.25), seed=11)
+@pytest.mark.parametrize(
+    "gradation, orientation",
+    [(UNIFORM, "random"), (FULLER, "random"), (TABLE, "random"), (FULLER, "cell")],
+    ids=["uniform", "fuller", "table", "fuller-cell"])
+def test_d10_d50_d90_follow_the_requested_gradation(gradation, orientation):
+    size = 0.25 if orientation == "cell" else 0.35
+    particles = generate_particles(config(gradation, size=size, orientation=orientation),
+                                   seed=11)
     assert 300 <= particles.n_particles <= 800  # a few hundred particles
+    requested = requested_sizes({"gradation": gradation, "width": size, "height": size},
+                                (0.1, 0.5, 0.9))
+    np.testing.assert_allclose(requested, [requested_dx(gradation, x) for x in (0.1, 0.5, 0.9)],
+                               rtol=1e-3)
     for x in (0.1, 0.5, 0.9):
         wanted = requested_dx(gradation, x)
         drawn = sieve_dx(particles.target_diameters, x)
@@ -198,7 +222,7 @@ def test_target_diameters_without_gradation_fill_the_box():
     assert diameters.shape == (25,)
     assert np.all(diameters == diameters[0])
     solid = 25 * math.pi / 4.0 * diameters[0] ** 2
-    assert solid == pytest.approx(SHRINK_FACTOR**2 * 0.01, rel=1e-12)
+    assert solid == pytest.approx(loose_solid_fraction(cfg) * 0.01, rel=1e-12)
 
 
 def test_mass_passing_matches_a_loop():
@@ -272,11 +296,12 @@ def test_quad_quality_over_many_assemblies():
     """20 assemblies of 30-70 particles at 6 elements per diameter, 3 at 10."""
     worst = [180.0, 0.0, 1.0, math.inf]
     cases = [(config(None, size=0.1), seed, 6) for seed in range(12)]
-    cases += [(config(UNIFORM, size=0.09), seed, 6) for seed in range(12, 17)]
+    # (graded boxes hold about 40 grains at the loose solid fraction of random orientations)
+    cases += [(config(UNIFORM, size=0.128), seed, 6) for seed in range(12, 17)]
     # A wide gradation (4:1): small cells squeezed between large ones are the hard case.
-    cases += [(config(FULLER, size=0.06), seed, 6) for seed in range(17, 20)]
-    cases += [(config(None, size=0.1), 20, 10), (config(UNIFORM, size=0.09), 21, 10),
-              (config(TABLE, size=0.07), 22, 10)]
+    cases += [(config(FULLER, size=0.085), seed, 6) for seed in range(17, 20)]
+    cases += [(config(None, size=0.1), 20, 10), (config(UNIFORM, size=0.128), 21, 10),
+              (config(TABLE, size=0.1), 22, 10)]
     for cfg, seed, per_diameter in cases:
         particles = generate_particles(cfg, seed=seed)
         assert 30 <= particles.n_particles <= 70
@@ -317,7 +342,7 @@ def test_mesh_particles_names_a_particle_it_cannot_mesh():
         ({"gradation": {**UNIFORM, "d_max": 0.0}}, "assembly.gradation.d_max", "> 0"),
         ({"gradation": {**UNIFORM, "d_min": 0.02}}, "assembly.gradation.d_min", "< "),
         ({"gradation": {**UNIFORM, "d_max": 0.2}}, "assembly.gradation.d_max", "d_max <="),
-        ({"gradation": {**UNIFORM, "d_min": 1e-5}}, "assembly.gradation.d_min", "at most"),
+        ({"gradation": {**UNIFORM, "d_min": 2e-6}}, "assembly.gradation.d_min", "at most"),
         ({"gradation": {**FULLER, "exponent": 0.0}}, "assembly.gradation.exponent", "> 0"),
         ({"gradation": {**TABLE, "sizes": [0.006, 0.014, 0.01, 0.02]}},
          "assembly.gradation.sizes[2]", "increasing"),
@@ -326,6 +351,10 @@ def test_mesh_particles_names_a_particle_it_cannot_mesh():
         ({"gradation": {**TABLE, "sizes": [0.006, 0.01, 0.014, 0.03]}},
          "assembly.gradation.sizes[3]", "within"),
         ({"gradation": None, "n_particles": 0}, "assembly.n_particles", ">= 1"),
+        ({"gradation": None, "n_particles": None}, "assembly.n_particles",
+         "without assembly.gradation"),
+        ({"gradation": UNIFORM, "n_particles": 100}, "assembly.n_particles", "inconsistent"),
+        ({"orientation": "aligned"}, "assembly.orientation", "random, cell"),
         ({"gradation": None, "n_particles": 1, "height": 0.002}, "assembly.n_particles",
          "n_particles >= "),
         ({"width": 0.0}, "assembly.width", "> 0"),
@@ -350,3 +379,33 @@ def test_unplaceable_gradation_names_the_gradation(monkeypatch):
     with pytest.raises(ConfigError, match=r"assembly.gradation: cannot place particle") as info:
         generate_particles(config(UNIFORM, size=0.25), seed=0)
     assert info.value.key == "assembly.gradation"
+
+
+# ------------------------------------------------------------------------------------------------
+# The number of grains follows from the box and the gradation
+# ------------------------------------------------------------------------------------------------
+def test_grain_count_follows_the_box_and_a_given_count_must_agree():
+    cfg = config(UNIFORM, size=0.1)
+    count = expected_particle_count(cfg["assembly"])
+    assert count == generate_particles(cfg, seed=2).n_particles
+    # the same count stated beside the gradation is accepted, a count off by far is refused
+    # by the configuration check itself, naming both keys, before anything is generated
+    assert load_config(overrides={"assembly.gradation": UNIFORM, "assembly.n_particles": count})
+    with pytest.raises(ConfigError) as info:
+        load_config(overrides={"assembly.gradation": UNIFORM, "assembly.n_particles": 3 * count})
+    assert info.value.key == "assembly.n_particles"
+    assert "assembly.gradation" in str(info.value) and "assembly.width" in str(info.value)
+    # the box for a count holds that count (the size study's ladder)
+    width, height = box_for_particle_count(cfg["assembly"], 3 * count)
+    assert width == pytest.approx(0.1 * math.sqrt(3.0), rel=0.05) and width == height
+    bigger = config(UNIFORM, size=width)
+    assert abs(expected_particle_count(bigger["assembly"]) - 3 * count) <= 1
+    with pytest.raises(ConfigError, match="assembly.gradation"):
+        box_for_particle_count(config(None)["assembly"], 10)
+
+
+def test_default_configuration_is_graded():
+    assembly = load_config()["assembly"]
+    assert assembly["gradation"] is not None and assembly["n_particles"] is None
+    assert assembly["gradation"]["d_max"] / assembly["gradation"]["d_min"] >= 2.0
+    assert assembly["orientation"] == "random" and assembly["target_void_ratio"] is None

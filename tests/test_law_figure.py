@@ -106,10 +106,18 @@ def test_element_size_from_a_breakable_run_or_the_configuration(config):
     })
     assert cohesive_element_size({"a": run}, config) == pytest.approx(math.sqrt(1.5) * 1e-3,
                                                                        rel=1e-12)
+    # without a run: the requested d50 of the gradation (a Fuller curve, P = (d^n - a^n) /
+    # (b^n - a^n)) over the elements per diameter
     assembly = config["assembly"]
+    n, a, b = (assembly["gradation"][key] for key in ("exponent", "d_min", "d_max"))
+    d50 = (a**n + 0.5 * (b**n - a**n)) ** (1.0 / n)
+    assert cohesive_element_size({}, config) == pytest.approx(
+        d50 / assembly["elements_per_diameter"], rel=1e-3)
+    # equal grains: the equivalent diameter of the box area shared by n_particles of them
+    equal = {**config, "assembly": {**assembly, "gradation": None, "n_particles": 25}}
     expected = math.sqrt(4 * assembly["width"] * assembly["height"]
-                         / (math.pi * assembly["n_particles"])) / assembly["elements_per_diameter"]
-    assert cohesive_element_size({}, config) == pytest.approx(expected, rel=1e-12)
+                         / (math.pi * 25)) / assembly["elements_per_diameter"]
+    assert cohesive_element_size({}, equal) == pytest.approx(expected, rel=1e-12)
 
 
 def test_writer_draws_both_panels(tmp_path, config):

@@ -39,12 +39,13 @@ def test_default_ladders():
 
 
 def test_size_scales_the_box_of_equal_grains():
-    base = load_config(BASE)  # 24 equal grains (no gradation) in a 0.1 m box
+    equal = {"assembly.gradation": None, "assembly.n_particles": 24}
+    base = load_config(BASE, overrides=equal)  # 24 equal grains in a 0.1 m box
     overrides = size_overrides(base, 96)
     assert overrides["assembly.width"] == pytest.approx(0.2)
     assert overrides["assembly.height"] == pytest.approx(0.2)
     assert overrides["assembly.n_particles"] == 96
-    assert reference_grains(load_config(BASE, overrides=overrides)) == 96
+    assert reference_grains(load_config(BASE, overrides={**equal, **overrides})) == 96
 
 
 def test_size_scales_the_box_at_a_fixed_gradation():
@@ -76,7 +77,7 @@ def test_runs_carry_valid_merged_overrides():
         assert config["biaxial"]["inertial_number"] == run.level
         assert config["biaxial"]["confining_pressures"] == [1e6]
         assert config["biaxial"]["final_axial_strain"] == 0.004  # the user's override
-        assert config["assembly"]["n_particles"] == 16  # the base file's
+        assert config["assembly"]["gradation"]["d_min"] == 0.008  # the base file's
         assert config["assembly"]["replicates"] == 2
     mesh = study_runs(study_spec("mesh", replicates=1))
     assert [run_config(study_spec("mesh", replicates=1), run)["assembly"]
