@@ -13,7 +13,8 @@ import numpy as np
 from .assembly_io import AssemblyData, pair_assemblies
 from .compaction import compact_assembly
 from .config import ConfigError
-from .generation import generate_particles, loose_void_ratio, mesh_particles
+from .fabric import fabric_summary
+from .generation import generate_particles, loose_void_ratio, mesh_particles, requested_sizes
 from .parameters import parameters_from_config
 
 __all__ = ["assemble", "compact", "pair"]
@@ -42,12 +43,20 @@ def assemble(config: dict, replicate: int = 0, printer=None) -> AssemblyData:
         "quality_max_aspect_ratio": max(q["aspect_ratio_max"] for q in quality),
         "quality_min_scaled_jacobian": min(q["scaled_jacobian_min"] for q in quality),
     }
+    attrs.update(fabric_summary(particles.polygons, particles.diameters))
+    if assembly["gradation"] is not None:
+        for name, size in zip(("d10", "d50", "d90"),
+                              requested_sizes(assembly, (0.1, 0.5, 0.9))):
+            attrs[f"gradation_requested_{name}"] = float(size)
     if printer is not None:
         printer(f"assembled replicate {replicate} (seed {seed}): {len(particles.polygons)} "
                 f"particles, {mesh.n_elements} quads, loose void ratio "
                 f"{loose_void_ratio(particles):.4f}; worst angles "
                 f"{attrs['quality_min_angle']:.1f}-{attrs['quality_max_angle']:.1f} deg, "
-                f"worst scaled Jacobian {attrs['quality_min_scaled_jacobian']:.3f}")
+                f"worst scaled Jacobian {attrs['quality_min_scaled_jacobian']:.3f}; d10 / d50 / "
+                f"d90 = {1e3 * attrs['gradation_d10']:.2f} / {1e3 * attrs['gradation_d50']:.2f} / "
+                f"{1e3 * attrs['gradation_d90']:.2f} mm, facing-edge angle median "
+                f"{attrs['facing_edge_angle_median']:.1f} deg")
     return AssemblyData(mesh=mesh, box=np.asarray(particles.box, dtype=float),
                         void_ratio=loose_void_ratio(particles),
                         particle_diameter=np.asarray(particles.diameters, dtype=float),
@@ -81,12 +90,23 @@ def compact(loose: AssemblyData, config: dict, printer=None) -> AssemblyData:
         mean_diameter=float(np.mean(loose.particle_diameter)), printer=printer)
     if printer is not None:
         printer(f"compacted: void ratio {result.void_ratio:.4f} at {result.pressure:.4g} Pa "
-                f"after {result.steps} steps ({result.seconds:.1f} s)")
+                f"after {result.steps} steps ({result.seconds:.1f} s); coordination number "
+                f"{result.coordination_number:.2f}, rattlers {100 * result.rattler_fraction:.0f} "
+                f"%, {'load-bearing' if result.load_bearing else 'NOT load-bearing'}")
     # Polygon corners are mesh nodes: the outlines follow their nodes into the compacted state.
     polygons = _moved_outlines(loose.polygons, loose.mesh, result.mesh.reference_position)
-    attrs = dict(loose.attrs)
+    attrs = {key: value for key, value in loose.attrs.items()
+             if not key.startswith(("facing_edge", "face_contact", "n_neighbour"))}
     attrs.update({"compaction_steps": int(result.steps),
-                  "compaction_pressure_final": float(result.pressure)})
+                  "compaction_pressure_final": float(result.pressure),
+                  "compaction_wall_pressures": np.asarray(result.wall_pressures, dtype=float),
+                  "load_bearing": int(result.load_bearing),
+                  "coordination_number": float(result.coordination_number),
+                  "rattler_fraction": float(result.rattler_fraction),
+                  "loose_void_ratio": float(loose.void_ratio)})
+    # The fabric of the prepared specimen (facing edges and face contacts of the packed grains).
+    attrs.update({key: value for key, value in fabric_summary(
+        polygons, loose.particle_diameter).items() if not key.startswith("gradation_")})
     return AssemblyData(mesh=result.mesh, box=result.box, void_ratio=result.void_ratio,
                         particle_diameter=loose.particle_diameter, polygons=polygons,
                         kind="compacted", seed=loose.seed, replicate=loose.replicate,

@@ -1,24 +1,36 @@
 """Isotropic compaction of a loose assembly between four servo-controlled rigid walls.
 
-The protocol of DESIGN §1 step 3 and §4:
+The preparation of a specimen (the third step of the experiment: generate, mesh, compact,
+pair), from a loose cloud of grains (void ratio about 1.5 for randomly turned grains) to a
+dense, load-bearing packing:
 
 Cundall's local damping (coefficient 0.7) acts throughout, so the particles' rigid motion is
-damped and the assembly packs quasi-statically; the tests that follow use their own damping.
+damped and the assembly packs; the tests that follow use their own damping.
 
+0. *Close the loose cloud*: the walls move in at a prescribed speed (inertial number
+   ``_LOOSE_INERTIAL_NUMBER`` at the compaction pressure) and every grain that touches nothing
+   is set moving with the walls' affine velocity field at the start of each chunk of steps, so
+   the gaps close everywhere at once (as in a periodic cell) instead of the walls sweeping the
+   grains into piles, until the grains' coordination number reaches ``_LOOSE_COORDINATION``
+   (a contact network has formed).
 1. *Densify*: each wall is servo-controlled towards ``compaction_pressure`` times its current
-   length, at low inter-particle friction, its speed capped so that the compaction stays
-   quasi-static and slows down as the void ratio approaches the target.
-2. *Hold*: when the target void ratio is reached (or, without a target, when the walls carry the
-   compaction pressure), the walls stop and the assembly relaxes until its kinetic energy is a
-   small fraction of the stored elastic energy. At a target the particle velocities are first set
-   to zero: a low-friction packing may still flow at the target density, and a particle drifting
-   without contact is not slowed by local damping.
+   length, at the compaction friction, its speed capped (faster while the walls carry less
+   than a quarter of the pressure), until the assembly is **at rest under the pressure**:
+   every wall within 2 % of it (wall pressures are exact means over each chunk of steps, from
+   the walls' impulse) and the kinetic energy below 1e-4 of the stored elastic energy. Such a
+   packing is load-bearing by construction.
+2. With a target void ratio instead: the walls stop at the target, the particle velocities
+   are set to zero and the assembly relaxes; a packing that jams above the target has its
+   friction lowered step by step (the usual DEM technique); one that still flows at the target
+   carries less than the seating pressure and is reported as not load-bearing.
 3. *Unload* to the seating pressure and relax; that geometry becomes the stress-free reference
-   configuration of the paired assemblies, so no large contact overlaps are carried into it. Under
-   a pressure the walls are servo-controlled to the seating pressure; at a target they only back
-   off (a wall carrying more than the seating pressure moves out, the others stay), so the void
-   ratio stays on the target, and a packing that carries less than the seating pressure there
-   keeps the little load it has (reported, not hidden).
+   configuration of the paired assemblies, so no large contact overlaps are carried into it.
+   Under a pressure the walls are servo-controlled to the seating pressure (the mean within
+   5 %, every wall within 15 %); at a target they only back off (a wall carrying more than the
+   seating pressure moves out, the others stay), so the void ratio stays on the target.
+
+The result records the wall pressures, whether every wall carries the seating pressure
+(``load_bearing``), the coordination number and the share of rattlers.
 
 Works on an unbreakable :class:`~fdem_core.mesh.Mesh`; CIEs are inserted afterwards.
 """
@@ -44,6 +56,38 @@ _PREPARATION_DAMPING = 0.7
 _VOID_RATIO_TOLERANCE = 1e-3
 # The walls slow down (to a tenth of the quasi-static speed) over this last stretch of void ratio.
 _SLOW_DOWN_VOID_RATIO = 0.01
+# Wall speed once the packing carries load: inertial number of the box strain rate at the
+# compaction pressure. The packing is judged at rest under the pressure at the end (below),
+# whatever the rate that brought it there.
+_QUASI_STATIC_INERTIAL_NUMBER = 5e-3
+# A loose cloud (coordination number of its grain-grain contacts below _LOOSE_COORDINATION,
+# well below the 3 to 4 of a jammed 2D packing: no contact network yet, only grains that meet)
+# is closed faster, at this inertial number, with its free grains carried by the walls'
+# affine velocity field (see compact_assembly): there is no packing yet whose quasi-static
+# state could be disturbed. (Wall pressure is no measure of this: grains reaching the walls are
+# picked up one by one and load them with up to ten times the compaction pressure, over a
+# chunk of steps, while the cloud inside is still loose. As a safeguard for a specimen of too
+# few grains to form a network, the loose stage also ends once the walls' mean pressure over a
+# chunk exceeds _LOOSE_PRESSURE_LIMIT times the compaction pressure in _LOOSE_LOADED_CHECKS
+# checks in a row.)
+_LOOSE_INERTIAL_NUMBER = 2e-2
+_LOOSE_COORDINATION = 1.5
+_LOOSE_PRESSURE_LIMIT = 20.0
+_LOOSE_LOADED_CHECKS = 3
+# After the loose stage the servo-controlled walls are capped at the loose speed while they
+# carry less than this share of the compaction pressure, at the quasi-static speed above it.
+_FAST_PRESSURE_FRACTION = 0.25
+# At rest: the kinetic energy below this fraction of the stored elastic energy and every wall
+# within _WALL_TOLERANCE of its target pressure.
+_REST_KINETIC_RATIO = 1e-4
+_WALL_TOLERANCE = 0.02
+# Unloaded: the mean wall pressure within _SEATING_TOLERANCE of the seating pressure, every
+# wall within _SEATING_WALL_TOLERANCE of it (a packing at a few kPa creeps and rattles), the
+# kinetic energy below _SEATING_KINETIC_RATIO of the stored energy. A packing is load-bearing
+# when every wall carries at least (1 - _SEATING_WALL_TOLERANCE) of the seating pressure.
+_SEATING_TOLERANCE = 0.05
+_SEATING_WALL_TOLERANCE = 0.15
+_SEATING_KINETIC_RATIO = 1e-3
 # Wall order of a box of four walls: bottom, top, left, right (normals point into the sample).
 BOTTOM, TOP, LEFT, RIGHT = 0, 1, 2, 3
 _NORMALS = ((0.0, 1.0), (0.0, -1.0), (1.0, 0.0), (-1.0, 0.0))
@@ -68,6 +112,14 @@ class CompactionResult:
     steps : int
     seconds : float
         Wall-clock time.
+    wall_pressures : ndarray, shape (4,)
+        Pressure (Pa) each wall carries at the end (bottom, top, left, right).
+    load_bearing : bool
+        Whether every wall carries the seating pressure (within 15 %) at the end.
+    coordination_number : float
+        ``2 N_c / N`` of the grain-grain contacts at the end.
+    rattler_fraction : float
+        Share of the grains with fewer than two contacts (grains or walls) at the end.
     """
 
     mesh: Mesh
@@ -77,6 +129,10 @@ class CompactionResult:
     history: dict = field(default_factory=dict)
     steps: int = 0
     seconds: float = 0.0
+    wall_pressures: np.ndarray = field(default_factory=lambda: np.zeros(4))
+    load_bearing: bool = False
+    coordination_number: float = 0.0
+    rattler_fraction: float = 0.0
 
 
 def solid_area(position: np.ndarray, element_nodes: np.ndarray) -> float:
@@ -169,14 +225,20 @@ def compact_assembly(mesh: Mesh, box, material: Material, contact: ContactParame
         raise ValueError(f"target_void_ratio must be in (0, {e0:.4f}) (the loose assembly's "
                          f"void ratio), got {target_void_ratio}")
 
-    # Quasi-static wall speed: inertial number I = v/L * d * sqrt(rho / p) <= 1e-3 at the final
-    # pressure (a few particle diameters of travel per ~1000 wave transits).
-    width = box[2] - box[0]
-    speed_limit = 1e-3 * width / mean_diameter * math.sqrt(compaction_pressure / material.density)
+    # Wall speeds from the inertial number of the box's strain rate at the compaction pressure,
+    # I = rate * d * sqrt(rho / p); each wall moves at half the rate times the side it closes.
+    side = min(box[2] - box[0], box[3] - box[1])
+
+    def wall_speed(inertial_number):
+        rate = inertial_number / mean_diameter * math.sqrt(compaction_pressure / material.density)
+        return 0.5 * rate * side
+
+    speed_limit = wall_speed(_QUASI_STATIC_INERTIAL_NUMBER)
+    loose_speed = wall_speed(_LOOSE_INERTIAL_NUMBER)
     # Stiffness of the sample seen by a wall ~ E (per unit length, order of magnitude); the servo
     # gain keeps gain * k * dt small and rings neither against the contact dashpots.
     gain = 0.01 / (material.youngs_modulus * sim.dt)
-    chunk = 200
+    chunk = 100
     # Elastic energy of the solid under the seating pressure (J/m): the smallest stored energy
     # against which the kinetic energy is judged.
     stored_floor = 0.5 * seating_pressure**2 / material.youngs_modulus * solid
@@ -189,11 +251,26 @@ def compact_assembly(mesh: Mesh, box, material: Material, contact: ContactParame
                     f"{sim.step / (last_print[0] - start):.0f} steps/s")
     history = {"step": [], "time": [], "void_ratio": [], "pressure": [], "kinetic_ratio": []}
 
+    last = {"step": sim.step, "impulse": sim.wall_impulse}
+
     def measure():
+        """Box, wall lengths, mean pressure, void ratio, kinetic ratio and wall pressures.
+
+        The wall pressures are the exact means since the previous measurement, from the walls'
+        impulse (a grain meeting a wall loads it for a few steps only).
+        """
         b = walls_box(sim)
         lengths = np.array([b[2] - b[0], b[2] - b[0], b[3] - b[1], b[3] - b[1]])
-        forces = np.array([sim.wall_normal_force(w) for w in range(4)])
-        pressure = float(np.mean(forces / lengths))
+        impulse = sim.wall_impulse
+        interval = (sim.step - last["step"]) * sim.dt
+        if interval > 0:
+            change = impulse[:4] - last["impulse"][:4]
+            forces = -np.einsum("ij,ij->i", change, sim.wall_normal[:4]) / interval
+        else:
+            forces = np.array([sim.wall_normal_force(w) for w in range(4)])
+        last["step"], last["impulse"] = sim.step, impulse
+        wall_pressures = forces / lengths
+        pressure = float(np.mean(wall_pressures))
         e = void_ratio((b[2] - b[0]) * (b[3] - b[1]), solid_area(sim.position, mesh.element_nodes))
         ledger = sim.energy()
         # The floor keeps "at rest" meaningful for a packing that carries almost no load.
@@ -201,7 +278,7 @@ def compact_assembly(mesh: Mesh, box, material: Material, contact: ContactParame
         kinetic_ratio = ledger["kinetic_energy"] / stored
         for key, value in zip(history, (sim.step, sim.time, e, pressure, kinetic_ratio)):
             history[key].append(value)
-        return b, lengths, pressure, e, kinetic_ratio
+        return b, lengths, pressure, e, kinetic_ratio, wall_pressures
 
     def servo(pressure_target, speed_cap):
         b = walls_box(sim)
@@ -212,23 +289,51 @@ def compact_assembly(mesh: Mesh, box, material: Material, contact: ContactParame
     def relax(limit):
         for _ in range(limit // chunk):
             sim.run(chunk)
-            _, _, pressure, e, kinetic_ratio = measure()
-            if kinetic_ratio < 1e-4:
+            _, _, pressure, e, kinetic_ratio, _ = measure()
+            if kinetic_ratio < _REST_KINETIC_RATIO:
                 return
             progress("hold", e, pressure)
         raise RuntimeError("the assembly did not come to rest within the step limit")
 
-    # 1. Densify.
+    # 0. The loose cloud is closed homogeneously: while it is loose the walls move at a
+    # prescribed speed and every chunk of steps starts with each grain that touches nothing
+    # moving as a rigid body at the walls' affine velocity field (the velocity of its centroid
+    # under the box's strain rate), as the grains of a periodic cell move with its strain. The
+    # gaps so close at the same rate everywhere, instead of the walls sweeping grains at rest
+    # into a pile (with Cundall's damping a loose cloud pushed from its sides is a very viscous
+    # one); grains in contact, with grains or walls, move as their contacts push them. Once
+    # the grains' coordination number reaches _LOOSE_COORDINATION a contact network has
+    # formed, and the servo-controlled walls compact it on.
+    node_body = mesh.node_body()
+    grain_nodes = [np.flatnonzero(node_body == body) for body in range(mesh.n_bodies)]
+
+    def carry_with_walls(b, speed):
+        centre = 0.5 * np.array([b[0] + b[2], b[1] + b[3]])
+        # x and y strain rates of the box closing at ``speed`` on every side
+        rate = -2.0 * speed / np.array([b[2] - b[0], b[3] - b[1]])
+        touching = np.zeros(mesh.n_bodies, dtype=bool)
+        contacts = sim.contacts()
+        touching[contacts["body_a"]] = True
+        touching[contacts["body_b"][contacts["body_b"] >= 0]] = True
+        for body in np.flatnonzero(~touching):
+            nodes = grain_nodes[body]
+            velocity = rate * (sim.position[nodes].mean(axis=0) - centre)
+            sim.velocity[nodes] = velocity
+            sim.velocity_previous[nodes] = velocity
+
+    loose, loaded_checks = True, 0
+    # 1. Densify, until at rest under the compaction pressure (or at the target void ratio).
     while True:
-        b, lengths, pressure, e, kinetic_ratio = measure()
+        b, lengths, pressure, e, kinetic_ratio, wall_pressures = measure()
         if target_void_ratio is not None and e <= target_void_ratio + _VOID_RATIO_TOLERANCE:
             # At a low friction the assembly may still flow (carry almost no load) at the
             # target density; it is then held there, not squeezed to a denser jammed state.
             break
-        at_pressure = abs(pressure / compaction_pressure - 1.0) < 0.02 and kinetic_ratio < 1e-3
-        if at_pressure:
-            if target_void_ratio is None:
-                break
+        wall_error = float(np.max(np.abs(wall_pressures / compaction_pressure - 1.0)))
+        at_rest = wall_error < _WALL_TOLERANCE and kinetic_ratio < _REST_KINETIC_RATIO
+        if at_rest and target_void_ratio is None:
+            break
+        if at_rest:
             # Jammed above the target: lower the inter-particle friction, the usual way of
             # reaching a prescribed density in DEM, down to frictionless before giving up.
             friction = sim.contact.friction
@@ -243,45 +348,73 @@ def compact_assembly(mesh: Mesh, box, material: Material, contact: ContactParame
             if printer is not None:
                 printer(f"  compaction: jammed at e = {e:.4f} > target {target_void_ratio}; "
                         f"friction lowered to {friction:.3g}")
-        cap = speed_limit
-        if target_void_ratio is not None:
-            # slow down over the last stretch of void ratio so the walls stop on the target
-            cap *= min(1.0, max(0.1, (e - target_void_ratio) / _SLOW_DOWN_VOID_RATIO))
-        servo(compaction_pressure, cap)
+        if loose:
+            # (once a contact network has formed it stays)
+            coordination = _coordination(sim, mesh.n_bodies)[0]
+            loaded_checks = loaded_checks + 1 if pressure >= _LOOSE_PRESSURE_LIMIT \
+                * compaction_pressure else 0
+            loose = coordination < _LOOSE_COORDINATION and loaded_checks < _LOOSE_LOADED_CHECKS
+            if not loose and printer is not None:
+                printer(f"  compaction: contact network formed at e = {e:.4f} (coordination "
+                        f"number {coordination:.2f}, wall pressure {pressure:.3g} Pa) after "
+                        f"{sim.step} steps")
+        if loose:
+            for w in range(4):
+                sim.set_wall_velocity(w, loose_speed * np.asarray(_NORMALS[w]))
+            carry_with_walls(b, loose_speed)
+        else:
+            # Faster while the packing carries little, quasi-static as it nears the pressure
+            # (the servo law itself slows the walls down as they approach it).
+            cap = loose_speed if pressure < _FAST_PRESSURE_FRACTION * compaction_pressure \
+                else speed_limit
+            if target_void_ratio is not None:
+                # slow down over the last stretch of void ratio so the walls stop on the target
+                cap *= min(1.0, max(0.1, (e - target_void_ratio) / _SLOW_DOWN_VOID_RATIO))
+            servo(compaction_pressure, cap)
         sim.run(chunk)
         if sim.step > max_steps:
-            raise RuntimeError(f"compaction did not finish within {max_steps} steps (e = {e:.4f})")
+            raise RuntimeError(f"compaction did not finish within {max_steps} steps (e = {e:.4f}, "
+                               f"mean wall pressure {pressure:.4g} Pa, largest wall error "
+                               f"{100 * wall_error:.1f} %, kinetic energy "
+                               f"{kinetic_ratio:.3g} of the stored energy)")
         progress("densify", e, pressure)
-    # 2. Hold: stop the walls and let the assembly come to rest.
-    for w in range(4):
-        sim.set_wall_velocity(w, (0.0, 0.0))
     if target_void_ratio is not None:
-        # A packing that still flows at the target density has particles drifting without
-        # contact, which local damping cannot stop (it acts on the out-of-balance force); as is
-        # usual at the end of a DEM preparation, their velocities are set to zero and what load
-        # the packing carries settles from rest.
+        # 2. Hold at the target: stop the walls and let the assembly come to rest. A packing
+        # that still flows at the target density has particles drifting without contact,
+        # which local damping cannot stop (it acts on the out-of-balance force); as is usual at
+        # the end of a DEM preparation, their velocities are set to zero and what load the
+        # packing carries settles from rest.
+        for w in range(4):
+            sim.set_wall_velocity(w, (0.0, 0.0))
         sim.velocity[...] = 0.0
         sim.velocity_previous[...] = 0.0
-    relax(max_steps)
+        relax(max_steps)
     # 3. Unload to the seating pressure and come to rest there.
     if target_void_ratio is None:
         servo(seating_pressure, speed_limit)
         for _ in range(max_steps // chunk):
             sim.run(chunk)
-            b, lengths, pressure, e, kinetic_ratio = measure()
-            if abs(pressure / seating_pressure - 1.0) < 0.05 and kinetic_ratio < 1e-3:
+            b, lengths, pressure, e, kinetic_ratio, wall_pressures = measure()
+            wall_error = float(np.max(np.abs(wall_pressures / seating_pressure - 1.0)))
+            if abs(pressure / seating_pressure - 1.0) < _SEATING_TOLERANCE \
+                    and wall_error < _SEATING_WALL_TOLERANCE \
+                    and kinetic_ratio < _SEATING_KINETIC_RATIO:
                 break
             progress("unload", e, pressure)
             servo(seating_pressure, speed_limit)
+        else:
+            raise RuntimeError(f"unloading to assembly.seating_pressure = {seating_pressure:g} "
+                               f"Pa did not settle within {max_steps} steps (largest wall error "
+                               f"{100 * wall_error:.1f} %)")
     else:
         # Unload outwards only: a wall that carries more than the seating pressure backs off, a
         # wall that carries less stays put, so the void ratio stays on the target (a packing
         # that flows at the target density keeps the little load it has).
         for _ in range(max_steps // chunk):
-            b, lengths, pressure, e, kinetic_ratio = measure()
+            b, lengths, pressure, e, kinetic_ratio, _ = measure()
             loaded = [sim.wall_normal_force(w) > 1.05 * seating_pressure * lengths[w]
                       for w in range(4)]
-            if not any(loaded) and kinetic_ratio < 1e-3:
+            if not any(loaded) and kinetic_ratio < _SEATING_KINETIC_RATIO:
                 break
             progress("unload", e, pressure)
             for w in range(4):
@@ -290,13 +423,36 @@ def compact_assembly(mesh: Mesh, box, material: Material, contact: ContactParame
                 else:
                     sim.set_wall_velocity(w, (0.0, 0.0))
             sim.run(chunk)
-    b, lengths, pressure, e, _ = measure()
-    if target_void_ratio is not None and pressure < seating_pressure and printer is not None:
-        printer(f"  compaction: at the target void ratio the packing carries {pressure:.3g} Pa, "
-                f"less than the seating pressure {seating_pressure:g} Pa: it is looser than it "
-                "jams at this friction (consolidation before a test densifies it; a higher "
-                "compaction friction gives a load-bearing packing at this void ratio)")
+    b, lengths, pressure, e, _, wall_pressures = measure()
+    load_bearing = bool(np.min(wall_pressures)
+                        >= (1.0 - _SEATING_WALL_TOLERANCE) * seating_pressure)
+    if not load_bearing and printer is not None:
+        printer(f"  compaction: the packing is not load-bearing: its walls carry "
+                f"{np.min(wall_pressures):.3g}-{np.max(wall_pressures):.3g} Pa, less than the "
+                f"seating pressure {seating_pressure:g} Pa, at e = {e:.4f} (a target void ratio "
+                "looser than the packing jams at this friction; compaction to the pressure, "
+                "target_void_ratio null, always ends load-bearing)")
+    coordination, rattlers = _coordination(sim, mesh.n_bodies)
     reference = Mesh(sim.position.copy(), mesh.element_nodes.copy(), mesh.element_body.copy())
     return CompactionResult(mesh=reference, box=b, void_ratio=e, pressure=pressure,
                             history={k: np.asarray(v) for k, v in history.items()},
-                            steps=sim.step, seconds=time.perf_counter() - start)
+                            steps=sim.step, seconds=time.perf_counter() - start,
+                            wall_pressures=wall_pressures, load_bearing=load_bearing,
+                            coordination_number=coordination, rattler_fraction=rattlers)
+
+
+def _coordination(sim: Simulation, n_particles: int) -> tuple[float, float]:
+    """Coordination number ``2 N_c / N`` of grain-grain contacts and the share of rattlers.
+
+    ``N_c`` counts the distinct pairs of grains in contact (a pair touching at several nodes
+    counts once); a rattler is a grain with fewer than two grain or wall contacts, which
+    carries no load.
+    """
+    contacts = sim.contacts()
+    a, b = contacts["body_a"], contacts["body_b"]
+    grains = (b >= 0) & (a != b)
+    pairs = np.unique(np.sort(np.stack([a[grains], b[grains]], axis=1), axis=1), axis=0)
+    walls = np.unique(np.stack([a[b < 0], b[b < 0]], axis=1), axis=0)
+    count = np.bincount(pairs.ravel(), minlength=n_particles) + np.bincount(
+        walls[:, 0], minlength=n_particles)
+    return 2.0 * len(pairs) / n_particles, float(np.mean(count < 2))

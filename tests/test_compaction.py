@@ -1,5 +1,7 @@
 """Compaction between four servo walls: densify under pressure, unload to seating, new reference."""
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -79,3 +81,37 @@ def test_compaction_to_a_target_void_ratio_stops_on_it():
     area = (b[2] - b[0]) * (b[3] - b[1])
     solid = solid_area(result.mesh.reference_position, result.mesh.element_nodes)
     assert result.void_ratio == pytest.approx(void_ratio(area, solid), rel=1e-12)
+
+
+def test_loose_random_cloud_compacts_to_a_load_bearing_packing():
+    """A loose cloud of randomly turned grains (void ratio 1.5) is closed, compacted to rest
+    under the compaction pressure and unloaded: every wall carries the seating pressure, the
+    grains form a contact network, and the fabric and gradation are recorded."""
+    from fdem_core.assembly_pipeline import assemble, compact
+    from fdem_core.config import load_config
+
+    config = load_config(Path(__file__).resolve().parents[1] / "config" / "tiny.yaml")
+    loose = assemble(config, 0)
+    assert loose.void_ratio > 1.3
+    assert loose.attrs["gradation_n_particles"] == loose.n_particles
+    compacted = compact(loose, config)
+    attrs = compacted.attrs
+    seating = config["assembly"]["seating_pressure"]
+    assert attrs["load_bearing"] == 1
+    assert np.all(attrs["compaction_wall_pressures"] >= 0.85 * seating)
+    assert compacted.void_ratio < 0.5 * loose.void_ratio
+    assert attrs["coordination_number"] >= 2.5
+    for key in ("face_contact_fraction", "facing_edge_angle_median", "rattler_fraction",
+                "gradation_d50", "gradation_requested_d50"):
+        assert np.isfinite(attrs[key]), key
+
+
+def test_a_target_looser_than_the_jammed_packing_is_not_load_bearing():
+    # the square lattice of discs still flows at e = 0.30 (it jams at 0.273): it is held there
+    # and carries less than the seating pressure, which the result says
+    mesh, box = _discs(gap=0.03)
+    result = compact_assembly(mesh, box, fc.Material(), fc.ContactParameters(friction=0.1),
+                              fc.SolverParameters(), compaction_pressure=2e5,
+                              target_void_ratio=0.30, seating_pressure=2e3, mean_diameter=D)
+    assert not result.load_bearing
+    assert np.min(result.wall_pressures) < 0.85 * 2e3
