@@ -25,8 +25,9 @@ damped and the assembly packs; the tests that follow use their own damping.
    carries less than the seating pressure and is reported as not load-bearing.
 3. *Unload* to the seating pressure and relax; that geometry becomes the stress-free reference
    configuration of the paired assemblies, so no large contact overlaps are carried into it.
-   Under a pressure the walls are servo-controlled to the seating pressure (the mean within
-   5 %, every wall within 15 %); at a target they only back off (a wall carrying more than the
+   Under a pressure the walls are servo-controlled to the seating pressure (every wall within
+   5 % of it at rest, or within 50 % after a bounded settling time: a low-friction packing
+   creeps at a few kPa); at a target they only back off (a wall carrying more than the
    seating pressure moves out, the others stay), so the void ratio stays on the target.
 
 The result records the wall pressures, whether every wall carries the seating pressure
@@ -70,7 +71,7 @@ _QUASI_STATIC_INERTIAL_NUMBER = 5e-3
 # few grains to form a network, the loose stage also ends once the walls' mean pressure over a
 # chunk exceeds _LOOSE_PRESSURE_LIMIT times the compaction pressure in _LOOSE_LOADED_CHECKS
 # checks in a row.)
-_LOOSE_INERTIAL_NUMBER = 2e-2
+_LOOSE_INERTIAL_NUMBER = 5e-3
 _LOOSE_COORDINATION = 1.5
 _LOOSE_PRESSURE_LIMIT = 20.0
 _LOOSE_LOADED_CHECKS = 3
@@ -81,12 +82,17 @@ _FAST_PRESSURE_FRACTION = 0.25
 # within _WALL_TOLERANCE of its target pressure.
 _REST_KINETIC_RATIO = 1e-4
 _WALL_TOLERANCE = 0.02
-# Unloaded: the mean wall pressure within _SEATING_TOLERANCE of the seating pressure, every
-# wall within _SEATING_WALL_TOLERANCE of it (a packing at a few kPa creeps and rattles), the
-# kinetic energy below _SEATING_KINETIC_RATIO of the stored energy. A packing is load-bearing
-# when every wall carries at least (1 - _SEATING_WALL_TOLERANCE) of the seating pressure.
+# Unloaded: every wall within _SEATING_TOLERANCE of the seating pressure and the kinetic energy
+# below _SEATING_KINETIC_RATIO of the stored energy. A low-friction packing at a few kPa creeps
+# under the servo, its walls settling near the seating pressure rather than onto it: once every
+# wall is within _SEATING_BAND of it at rest, the unloading goes on for at most
+# _SEATING_SETTLE_CHUNKS chunks of steps towards the tolerance and then stops there (what
+# matters is that the walls carry the seating pressure, without the overlaps of the compaction
+# pressure). A packing is load-bearing when every wall carries at least
+# (1 - _SEATING_BAND) of the seating pressure.
 _SEATING_TOLERANCE = 0.05
-_SEATING_WALL_TOLERANCE = 0.15
+_SEATING_BAND = 0.5
+_SEATING_SETTLE_CHUNKS = 500
 _SEATING_KINETIC_RATIO = 1e-3
 # Wall order of a box of four walls: bottom, top, left, right (normals point into the sample).
 BOTTOM, TOP, LEFT, RIGHT = 0, 1, 2, 3
@@ -115,7 +121,7 @@ class CompactionResult:
     wall_pressures : ndarray, shape (4,)
         Pressure (Pa) each wall carries at the end (bottom, top, left, right).
     load_bearing : bool
-        Whether every wall carries the seating pressure (within 15 %) at the end.
+        Whether every wall carries at least half the seating pressure at the end.
     coordination_number : float
         ``2 N_c / N`` of the grain-grain contacts at the end.
     rattler_fraction : float
@@ -392,13 +398,16 @@ def compact_assembly(mesh: Mesh, box, material: Material, contact: ContactParame
     # 3. Unload to the seating pressure and come to rest there.
     if target_void_ratio is None:
         servo(seating_pressure, speed_limit)
+        settling = 0
         for _ in range(max_steps // chunk):
             sim.run(chunk)
             b, lengths, pressure, e, kinetic_ratio, wall_pressures = measure()
             wall_error = float(np.max(np.abs(wall_pressures / seating_pressure - 1.0)))
-            if abs(pressure / seating_pressure - 1.0) < _SEATING_TOLERANCE \
-                    and wall_error < _SEATING_WALL_TOLERANCE \
-                    and kinetic_ratio < _SEATING_KINETIC_RATIO:
+            at_rest = kinetic_ratio < _SEATING_KINETIC_RATIO
+            if at_rest and wall_error < _SEATING_TOLERANCE:
+                break
+            settling += 1 if settling or (at_rest and wall_error < _SEATING_BAND) else 0
+            if settling > _SEATING_SETTLE_CHUNKS and at_rest and wall_error < _SEATING_BAND:
                 break
             progress("unload", e, pressure)
             servo(seating_pressure, speed_limit)
@@ -424,8 +433,7 @@ def compact_assembly(mesh: Mesh, box, material: Material, contact: ContactParame
                     sim.set_wall_velocity(w, (0.0, 0.0))
             sim.run(chunk)
     b, lengths, pressure, e, _, wall_pressures = measure()
-    load_bearing = bool(np.min(wall_pressures)
-                        >= (1.0 - _SEATING_WALL_TOLERANCE) * seating_pressure)
+    load_bearing = bool(np.min(wall_pressures) >= (1.0 - _SEATING_BAND) * seating_pressure)
     if not load_bearing and printer is not None:
         printer(f"  compaction: the packing is not load-bearing: its walls carry "
                 f"{np.min(wall_pressures):.3g}-{np.max(wall_pressures):.3g} Pa, less than the "

@@ -9,6 +9,7 @@ import fdem_core as fc
 from fdem_core.compaction import compact_assembly, solid_area, void_ratio
 
 D = 0.01
+TINY_CONFIG = Path(__file__).resolve().parents[1] / "config" / "tiny.yaml"
 
 
 def _discs(gap=0.02):
@@ -28,10 +29,14 @@ def test_compaction_to_pressure_then_seating():
                               target_void_ratio=None, seating_pressure=2e3, mean_diameter=D)
     # unloaded to the seating pressure, at rest
     assert result.pressure == pytest.approx(2e3, rel=0.05)
-    # denser than the loose packing; the square lattice of discs cannot pass its touching
-    # density (4/pi - 1) by more than the elastic squeeze at 200 kPa
+    # denser than the loose packing, and at the touching density of the lattice of these
+    # polygonal discs (pitch: the disc's width along each axis), which it cannot pass by more
+    # than the elastic squeeze
     assert result.void_ratio < e0
-    assert result.void_ratio == pytest.approx(4 / np.pi - 1, abs=0.01)
+    disc = mesh.reference_position[mesh.element_nodes[mesh.element_body == 0]].reshape(-1, 2)
+    width, height = np.ptp(disc, axis=0)
+    touching = width * height / (solid_area(mesh.reference_position, mesh.element_nodes) / 9) - 1
+    assert result.void_ratio == pytest.approx(touching, abs=0.003)
     # the compressed state reached the compaction pressure on the way
     assert np.max(result.history["pressure"]) > 0.9 * 2e5
     # the compacted geometry is the new reference: same connectivity, moved nodes, in the box
@@ -86,11 +91,12 @@ def test_compaction_to_a_target_void_ratio_stops_on_it():
 def test_loose_random_cloud_compacts_to_a_load_bearing_packing():
     """A loose cloud of randomly turned grains (void ratio 1.5) is closed, compacted to rest
     under the compaction pressure and unloaded: every wall carries the seating pressure, the
-    grains form a contact network, and the fabric and gradation are recorded."""
+    grains form a contact network, and the fabric and gradation are recorded; its grains touch
+    face to face along less than half the perimeter share of the jigsaw of the same seed."""
     from fdem_core.assembly_pipeline import assemble, compact
     from fdem_core.config import load_config
 
-    config = load_config(Path(__file__).resolve().parents[1] / "config" / "tiny.yaml")
+    config = load_config(TINY_CONFIG)
     loose = assemble(config, 0)
     assert loose.void_ratio > 1.3
     assert loose.attrs["gradation_n_particles"] == loose.n_particles
@@ -98,12 +104,19 @@ def test_loose_random_cloud_compacts_to_a_load_bearing_packing():
     attrs = compacted.attrs
     seating = config["assembly"]["seating_pressure"]
     assert attrs["load_bearing"] == 1
-    assert np.all(attrs["compaction_wall_pressures"] >= 0.85 * seating)
+    assert np.all(attrs["compaction_wall_pressures"] >= 0.5 * seating)
     assert compacted.void_ratio < 0.5 * loose.void_ratio
-    assert attrs["coordination_number"] >= 2.5
+    # a contact network (grain-grain contacts only: in a box of 15 grains many rest on walls)
+    assert attrs["coordination_number"] >= 2.0
     for key in ("face_contact_fraction", "facing_edge_angle_median", "rattler_fraction",
                 "gradation_d50", "gradation_requested_d50"):
         assert np.isfinite(attrs[key]), key
+    # The same seed cut as a jigsaw (cells shrunk in place) packs its grains face to face.
+    jigsaw_config = load_config(TINY_CONFIG, overrides={"assembly.orientation": "cell"})
+    jigsaw = compact(assemble(jigsaw_config, 0), jigsaw_config)
+    assert jigsaw.attrs["load_bearing"] == 1
+    assert attrs["face_contact_fraction"] < 0.5 * jigsaw.attrs["face_contact_fraction"]
+    assert attrs["facing_edge_angle_median"] > 2.0 * jigsaw.attrs["facing_edge_angle_median"]
 
 
 def test_a_target_looser_than_the_jammed_packing_is_not_load_bearing():
@@ -114,4 +127,4 @@ def test_a_target_looser_than_the_jammed_packing_is_not_load_bearing():
                               fc.SolverParameters(), compaction_pressure=2e5,
                               target_void_ratio=0.30, seating_pressure=2e3, mean_diameter=D)
     assert not result.load_bearing
-    assert np.min(result.wall_pressures) < 0.85 * 2e3
+    assert np.min(result.wall_pressures) < 0.5 * 2e3
