@@ -62,6 +62,7 @@ import xarray as xr
 import yaml
 
 from fdem_core.config import load_config
+from fdem_core.generation import box_for_particle_count, expected_particle_count
 from fdem_core.files import write_text_atomically
 
 from .metrics import run_metrics
@@ -368,17 +369,16 @@ def reference_grains(config: Mapping) -> int:
         ``assembly.n_particles`` without a gradation; with one, the count of the stratified draw
         (the box's solid area over the gradation's mean grain area).
     """
-    from fdem_core.generation import target_diameters
-
-    return int(len(target_diameters(config["assembly"], np.random.default_rng(0))))
+    return expected_particle_count(config["assembly"])
 
 
 def size_overrides(config: Mapping, grains: int) -> dict:
     """Overrides that give an assembly of about ``grains`` grains at ``config``'s gradation.
 
-    The box sides are scaled by ``sqrt(grains / N_base)``, N_base = :func:`reference_grains`;
-    without a gradation ``assembly.n_particles`` is set to ``grains`` too (equal grains of the
-    base size).
+    With a gradation the box keeps its aspect ratio and is scaled to hold ``grains`` grains
+    (:func:`fdem_core.generation.box_for_particle_count`); without one its sides are scaled by
+    ``sqrt(grains / N_base)``, N_base = :func:`reference_grains`, and ``assembly.n_particles``
+    is set to ``grains`` too (equal grains of the base size).
 
     Returns
     -------
@@ -388,10 +388,13 @@ def size_overrides(config: Mapping, grains: int) -> dict:
     """
     if isinstance(grains, bool) or int(grains) != grains or grains < 1:
         raise ValueError(f"grains: expected an integer >= 1, got {grains!r}")
-    scale = math.sqrt(grains / reference_grains(config))
     assembly = config["assembly"]
-    out = {"assembly.width": float(f"{assembly['width'] * scale:.6g}"),
-           "assembly.height": float(f"{assembly['height'] * scale:.6g}")}
+    if assembly.get("gradation") is not None:
+        width, height = box_for_particle_count(assembly, int(grains))
+    else:
+        scale = math.sqrt(grains / reference_grains(config))
+        width, height = assembly["width"] * scale, assembly["height"] * scale
+    out = {"assembly.width": float(f"{width:.6g}"), "assembly.height": float(f"{height:.6g}")}
     if assembly.get("gradation") is None and assembly.get("n_particles") is not None:
         out["assembly.n_particles"] = int(grains)
     return out

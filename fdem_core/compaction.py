@@ -78,8 +78,8 @@ _LOOSE_LOADED_CHECKS = 3
 # After the loose stage the servo-controlled walls are capped at the loose speed while they
 # carry less than this share of the compaction pressure, at the quasi-static speed above it.
 _FAST_PRESSURE_FRACTION = 0.25
-# At rest: the kinetic energy below this fraction of the stored elastic energy and every wall
-# within _WALL_TOLERANCE of its target pressure.
+# At rest: the kinetic energy of the grains in the contact network (rattlers left out) below this
+# fraction of the stored elastic energy and every wall within _WALL_TOLERANCE of its target.
 _REST_KINETIC_RATIO = 1e-4
 _WALL_TOLERANCE = 0.02
 # Unloaded: every wall within _SEATING_TOLERANCE of the seating pressure and the kinetic energy
@@ -258,6 +258,7 @@ def compact_assembly(mesh: Mesh, box, material: Material, contact: ContactParame
     history = {"step": [], "time": [], "void_ratio": [], "pressure": [], "kinetic_ratio": []}
 
     last = {"step": sim.step, "impulse": sim.wall_impulse}
+    node_body = mesh.node_body()
 
     def measure():
         """Box, wall lengths, mean pressure, void ratio, kinetic ratio and wall pressures.
@@ -281,7 +282,7 @@ def compact_assembly(mesh: Mesh, box, material: Material, contact: ContactParame
         ledger = sim.energy()
         # The floor keeps "at rest" meaningful for a packing that carries almost no load.
         stored = max(ledger["strain_energy"] + ledger["contact_energy"], stored_floor)
-        kinetic_ratio = ledger["kinetic_energy"] / stored
+        kinetic_ratio = _kinetic_energy_of_the_network(sim, node_body, mesh.n_bodies) / stored
         for key, value in zip(history, (sim.step, sim.time, e, pressure, kinetic_ratio)):
             history[key].append(value)
         return b, lengths, pressure, e, kinetic_ratio, wall_pressures
@@ -310,7 +311,6 @@ def compact_assembly(mesh: Mesh, box, material: Material, contact: ContactParame
     # one); grains in contact, with grains or walls, move as their contacts push them. Once
     # the grains' coordination number reaches _LOOSE_COORDINATION a contact network has
     # formed, and the servo-controlled walls compact it on.
-    node_body = mesh.node_body()
     grain_nodes = [np.flatnonzero(node_body == body) for body in range(mesh.n_bodies)]
 
     def carry_with_walls(b, speed):
@@ -449,6 +449,21 @@ def compact_assembly(mesh: Mesh, box, material: Material, contact: ContactParame
                             coordination_number=coordination, rattler_fraction=rattlers)
 
 
+def _kinetic_energy_of_the_network(sim: Simulation, node_body: np.ndarray,
+                                   n_particles: int) -> float:
+    """Kinetic energy (J/m) of the grains with at least two contacts (grains or walls).
+
+    A rattler (fewer than two contacts) carries no load, and local damping, which acts on the
+    out-of-balance force, cannot stop one bouncing in its cage: its kinetic energy says nothing
+    about whether the packing is at rest, and would keep a few-grain specimen from ever being
+    so. (The velocities at the mid-step, as the ledger's kinetic energy.)
+    """
+    _, count = _contact_counts(sim, n_particles)
+    loaded = (count >= 2)[node_body]
+    v_mid = 0.5 * (sim.velocity[loaded] + sim.velocity_previous[loaded])
+    return 0.5 * float(np.sum(sim.mass[loaded, None] * v_mid * v_mid))
+
+
 def _coordination(sim: Simulation, n_particles: int) -> tuple[float, float]:
     """Coordination number ``2 N_c / N`` of grain-grain contacts and the share of rattlers.
 
@@ -456,6 +471,13 @@ def _coordination(sim: Simulation, n_particles: int) -> tuple[float, float]:
     counts once); a rattler is a grain with fewer than two grain or wall contacts, which
     carries no load.
     """
+    pairs, count = _contact_counts(sim, n_particles)
+    return 2.0 * len(pairs) / n_particles, float(np.mean(count < 2))
+
+
+def _contact_counts(sim: Simulation, n_particles: int) -> tuple[np.ndarray, np.ndarray]:
+    """Distinct grain-grain contact pairs (n_pairs, 2) and contacts per grain (grains and walls,
+    a pair touching at several nodes once), shape (n_particles,)."""
     contacts = sim.contacts()
     a, b = contacts["body_a"], contacts["body_b"]
     grains = (b >= 0) & (a != b)
@@ -463,4 +485,4 @@ def _coordination(sim: Simulation, n_particles: int) -> tuple[float, float]:
     walls = np.unique(np.stack([a[b < 0], b[b < 0]], axis=1), axis=0)
     count = np.bincount(pairs.ravel(), minlength=n_particles) + np.bincount(
         walls[:, 0], minlength=n_particles)
-    return 2.0 * len(pairs) / n_particles, float(np.mean(count < 2))
+    return pairs, count

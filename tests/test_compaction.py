@@ -1,7 +1,5 @@
 """Compaction between four servo walls: densify under pressure, unload to seating, new reference."""
 
-from pathlib import Path
-
 import numpy as np
 import pytest
 
@@ -9,7 +7,10 @@ import fdem_core as fc
 from fdem_core.compaction import compact_assembly, solid_area, void_ratio
 
 D = 0.01
-TINY_CONFIG = Path(__file__).resolve().parents[1] / "config" / "tiny.yaml"
+# A tiny specimen of the default kind: about 15 graded grains (8-16 mm) turned at random.
+TINY_RANDOM = {"assembly.width": 0.06, "assembly.height": 0.06, "assembly.elements_per_diameter": 4,
+               "assembly.gradation": {"d_min": 0.008, "d_max": 0.016, "curve": "fuller",
+                                      "exponent": 0.5}}
 
 
 def _discs(gap=0.02):
@@ -96,7 +97,7 @@ def test_loose_random_cloud_compacts_to_a_load_bearing_packing():
     from fdem_core.assembly_pipeline import assemble, compact
     from fdem_core.config import load_config
 
-    config = load_config(TINY_CONFIG)
+    config = load_config(overrides=TINY_RANDOM)
     loose = assemble(config, 0)
     assert loose.void_ratio > 1.3
     assert loose.attrs["gradation_n_particles"] == loose.n_particles
@@ -112,7 +113,7 @@ def test_loose_random_cloud_compacts_to_a_load_bearing_packing():
                 "gradation_d50", "gradation_requested_d50"):
         assert np.isfinite(attrs[key]), key
     # The same seed cut as a jigsaw (cells shrunk in place) packs its grains face to face.
-    jigsaw_config = load_config(TINY_CONFIG, overrides={"assembly.orientation": "cell"})
+    jigsaw_config = load_config(overrides={**TINY_RANDOM, "assembly.orientation": "cell"})
     jigsaw = compact(assemble(jigsaw_config, 0), jigsaw_config)
     assert jigsaw.attrs["load_bearing"] == 1
     assert attrs["face_contact_fraction"] < 0.5 * jigsaw.attrs["face_contact_fraction"]

@@ -56,8 +56,9 @@ def test_size_scales_the_box_at_a_fixed_gradation():
         overrides = size_overrides(base, grains)
         assert "assembly.n_particles" not in overrides  # the gradation sets the count
         scaled = load_config(BASE, overrides={**graded, **overrides})
+        # the box scales with the square root of the count (to the rounding of N_base)
         assert scaled["assembly"]["width"] == pytest.approx(0.1 * math.sqrt(grains / n_base),
-                                                            rel=1e-5)
+                                                            rel=0.5 / n_base)
         assert reference_grains(scaled) == pytest.approx(grains, abs=1)
 
 
@@ -77,7 +78,7 @@ def test_runs_carry_valid_merged_overrides():
         assert config["biaxial"]["inertial_number"] == run.level
         assert config["biaxial"]["confining_pressures"] == [1e6]
         assert config["biaxial"]["final_axial_strain"] == 0.004  # the user's override
-        assert config["assembly"]["gradation"]["d_min"] == 0.008  # the base file's
+        assert config["assembly"]["n_particles"] == 16  # the base file's
         assert config["assembly"]["replicates"] == 2
     mesh = study_runs(study_spec("mesh", replicates=1))
     assert [run_config(study_spec("mesh", replicates=1), run)["assembly"]
