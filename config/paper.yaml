@@ -3,8 +3,9 @@
 #
 #   .venv/bin/snakemake --workflow-profile config/profiles/slurm --configfile config/paper.yaml
 #
-# Size: a 0.3 m x 0.3 m box of grains from 8 to 30 mm (Fuller curve), about 400 grains at 10
-# elements per diameter, about 30,000 quads and 50,000 CIEs per breakable assembly.
+# Size: a 0.3 m x 0.3 m box of grains from 8 to 30 mm (Fuller curve), turned at random: 220
+# grains (seed 1) at 10 elements per diameter, 18,417 quads. (The size a converged answer needs
+# is for the sample-size study of reports/validity.md to say; this box is not yet chosen by it.)
 # Expected run time, from the cost estimate of DESIGN §9 (steps ~ 5.4 eps (d/h) sqrt(E/sigma_3)
 # / (I s) for the breakable runs) at the core's measured 3e6 bulk element-steps/s on 2 threads:
 # about 1e7 steps and 30 hours per breakable test at sigma_3 = 1 MPa (60 h at 0.25 MPa, 15 h at

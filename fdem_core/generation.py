@@ -1,16 +1,19 @@
 """Loose assemblies of convex polygons from a power (Laguerre) tessellation of a box.
 
-DESIGN.md section 1, steps 1 and 2. Everything here runs once, before any time stepping, so the
-module is plain NumPy/SciPy (no Numba). From the ``assembly`` section of a run configuration:
+The first two steps of the experiment (generate, mesh). Everything here runs once, before any
+time stepping, so the module is plain NumPy/SciPy (no Numba). From the ``assembly`` section of
+a run configuration:
 
 1. **Target sizes** (:func:`target_diameters`). A gradation is a sieve curve: ``P(d)`` is the
    *mass* (in 2D: area) fraction of particles with an equivalent diameter below ``d``. Since the
    area of a particle grows as ``d^2``, the *number* density of diameters is
    ``n(d) ~ P'(d) / d^2``. Sizes are drawn from ``n(d)`` by inverse-transform sampling with one
    draw per equal-probability stratum (stratified sampling: the sieve curve of a few hundred
-   particles is then reproduced far better than by independent draws). Enough particles are drawn
-   for their total area to be ``SHRINK_FACTOR^2`` times the box area, since every particle is its
-   cell shrunk by about that linear factor. Without a gradation, ``n_particles`` equal sizes.
+   particles is then reproduced far better than by independent draws). Enough particles are
+   drawn for their total area to be the loose solid fraction of the box area
+   (:func:`loose_solid_fraction`: 0.40 for randomly turned grains, ``SHRINK_FACTOR^2`` for cells
+   shrunk in place), so the number of grains follows from the box and the gradation. Without a
+   gradation, ``n_particles`` equal sizes.
 2. **Seed points** by random sequential addition, largest first: a disc of radius
    ``SEED_RADIUS_FACTOR * d / 2`` per particle, inside the box, overlapping no other disc (they
    cover ``(SEED_RADIUS_FACTOR * SHRINK_FACTOR)^2 ~ 40 %`` of the box, well below the ~55 %
@@ -21,8 +24,10 @@ module is plain NumPy/SciPy (no Numba). From the ``assembly`` section of a run c
    own cell, so no cell is empty). At that loose disc coverage the cells are far from
    proportional to the discs (large particles get cells too small: d90 came out 20 % low on a
    Fuller curve), so the weights are then fitted by a damped Newton iteration until every cell
-   has the area its particle needs, ``pi d^2 / (4 SHRINK_FACTOR^2)``, to 1 %. Optional Lloyd
-   sweeps move every point to its cell centroid and refit the weights (rounder cells). Then any
+   has the area its particle needs, ``pi d^2 / (4 f^2)`` with ``f`` the expected particle over
+   cell diameter (``SHRINK_FACTOR``, or ``sqrt(RANDOM_SOLID_FRACTION)`` refitted per grain), to
+   1 %. Optional Lloyd sweeps move every point to its cell centroid and refit the weights
+   (rounder cells). Then any
    cell more elongated than ``MAX_ELONGATION`` (a small cell squeezed into a strip between large
    ones; about 1 to 2 % of the cells of a 4:1 gradation, up to 8 to 16 times as long as wide,
    which the quad mesher cannot mesh well) is rounded out by local Lloyd steps: its point and
@@ -33,13 +38,24 @@ module is plain NumPy/SciPy (no Numba). From the ``assembly`` section of a run c
    off (a short chamfer of about ``h``), since the quad mesher cannot make good elements at a
    very sharp corner or along a tiny edge. Each operation replaces the polygon by the convex hull
    of points on its boundary, so the result stays convex and inside the cell.
-5. **Shrink** the cleaned cell about its centroid to the particle: its equivalent diameter is the
-   target ``d`` where the cell is large enough, else ``MAX_CELL_FRACTION`` times the cell's
-   equivalent diameter, so a gap always opens. A polygon scaled about its centroid by a factor
-   below 1 stays inside itself (it is convex), hence inside its cell: no two particles overlap.
+5. **Place** the grain in its cell. ``assembly.orientation: random`` (the default): the
+   cleaned cell is turned about its centroid by an angle drawn uniformly in [0, 2 pi) for each
+   grain, before any geometry is known (so its orientation is independent of its
+   neighbours'), and placed at the largest scale that fits the cell (a linear programme in the
+   translation and the scale, :func:`_largest_turned_fit`), capped at the target diameter and
+   at ``MAX_CELL_FRACTION`` of that largest fit, so a gap always opens. A turned cell fits
+   itself only at about 0.6 to 0.75 of its size, so the target sizes fill
+   ``RANDOM_SOLID_FRACTION`` (0.40) of the box; grains still short of their target have their
+   cell areas raised and the cells are refitted (up to ``_FIT_ITERATIONS`` times). The loose
+   cloud (void ratio about 1.5) is compacted into a packing by :mod:`fdem_core.compaction`.
+   ``orientation: cell``: the cell is shrunk about its centroid to the particle (equivalent
+   diameter the target ``d`` where the cell is large enough, else ``MAX_CELL_FRACTION`` times
+   the cell's) and turned by at most ``MAX_TURN``; neighbours then keep the tessellation's
+   parallel facing edges, and compaction slots them back into a jointed block mass (a
+   jigsaw): kept only as the reference of :mod:`fdem_core.fabric`'s diagnostics.
 
-Cleaning before shrinking (rather than after, as the issue words it) keeps the equivalent
-diameter exactly at its target where the cell allows it; merging on the cell uses the threshold
+Cleaning before shrinking (rather than after) keeps the equivalent diameter exactly at its
+target where the cell allows it; merging on the cell uses the threshold
 ``MERGE_FRACTION * h`` divided by the shrink factor, so the particle's edges end up at least
 ``MERGE_FRACTION * h`` long.
 
