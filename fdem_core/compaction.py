@@ -8,14 +8,14 @@ Cundall's local damping (coefficient 0.7) acts throughout, so the particles' rig
 damped and the assembly packs; the tests that follow use their own damping.
 
 0. *Close the loose cloud*: the walls move in at a prescribed speed (inertial number
-   ``_LOOSE_INERTIAL_NUMBER`` at the compaction pressure) and every grain that touches nothing
+   ``_COMPACTION_INERTIAL_NUMBER`` at the compaction pressure) and every grain that touches nothing
    is set moving with the walls' affine velocity field at the start of each chunk of steps, so
    the gaps close everywhere at once (as in a periodic cell) instead of the walls sweeping the
    grains into piles, until the grains' coordination number reaches ``_LOOSE_COORDINATION``
    (a contact network has formed).
 1. *Densify*: each wall is servo-controlled towards ``compaction_pressure`` times its current
-   length, at the compaction friction, its speed capped (faster while the walls carry less
-   than a quarter of the pressure), until the assembly is **at rest under the pressure**:
+   length, at the compaction friction, its speed capped at the same inertial number, until the
+   assembly is **at rest under the pressure**:
    every wall within 2 % of it (wall pressures are exact means over each chunk of steps, from
    the walls' impulse) and the kinetic energy below 1e-4 of the stored elastic energy. Such a
    packing is load-bearing by construction.
@@ -57,27 +57,23 @@ _PREPARATION_DAMPING = 0.7
 _VOID_RATIO_TOLERANCE = 1e-3
 # The walls slow down (to a tenth of the quasi-static speed) over this last stretch of void ratio.
 _SLOW_DOWN_VOID_RATIO = 0.01
-# Wall speed once the packing carries load: inertial number of the box strain rate at the
-# compaction pressure. The packing is judged at rest under the pressure at the end (below),
-# whatever the rate that brought it there.
-_QUASI_STATIC_INERTIAL_NUMBER = 5e-3
+# Wall speed: inertial number of the box strain rate at the compaction pressure, in the loose
+# stage (prescribed) and as the cap of the servo-controlled walls after it (which their gain
+# bounds further). The packing is judged at rest under the pressure at the end (below), whatever
+# the rate that brought it there.
+_COMPACTION_INERTIAL_NUMBER = 5e-3
 # A loose cloud (coordination number of its grain-grain contacts below _LOOSE_COORDINATION,
 # well below the 3 to 4 of a jammed 2D packing: no contact network yet, only grains that meet)
-# is closed faster, at this inertial number, with its free grains carried by the walls'
-# affine velocity field (see compact_assembly): there is no packing yet whose quasi-static
-# state could be disturbed. (Wall pressure is no measure of this: grains reaching the walls are
+# is closed with its free grains carried by the walls' affine velocity field (see
+# compact_assembly). (Wall pressure is no measure of this: grains reaching the walls are
 # picked up one by one and load them with up to ten times the compaction pressure, over a
 # chunk of steps, while the cloud inside is still loose. As a safeguard for a specimen of too
 # few grains to form a network, the loose stage also ends once the walls' mean pressure over a
 # chunk exceeds _LOOSE_PRESSURE_LIMIT times the compaction pressure in _LOOSE_LOADED_CHECKS
 # checks in a row.)
-_LOOSE_INERTIAL_NUMBER = 5e-3
 _LOOSE_COORDINATION = 1.5
 _LOOSE_PRESSURE_LIMIT = 20.0
 _LOOSE_LOADED_CHECKS = 3
-# After the loose stage the servo-controlled walls are capped at the loose speed while they
-# carry less than this share of the compaction pressure, at the quasi-static speed above it.
-_FAST_PRESSURE_FRACTION = 0.25
 # At rest: the kinetic energy of the grains in the contact network (rattlers left out) below this
 # fraction of the stored elastic energy and every wall within _WALL_TOLERANCE of its target.
 _REST_KINETIC_RATIO = 1e-4
@@ -231,16 +227,12 @@ def compact_assembly(mesh: Mesh, box, material: Material, contact: ContactParame
         raise ValueError(f"target_void_ratio must be in (0, {e0:.4f}) (the loose assembly's "
                          f"void ratio), got {target_void_ratio}")
 
-    # Wall speeds from the inertial number of the box's strain rate at the compaction pressure,
-    # I = rate * d * sqrt(rho / p); each wall moves at half the rate times the side it closes.
-    side = min(box[2] - box[0], box[3] - box[1])
-
-    def wall_speed(inertial_number):
-        rate = inertial_number / mean_diameter * math.sqrt(compaction_pressure / material.density)
-        return 0.5 * rate * side
-
-    speed_limit = wall_speed(_QUASI_STATIC_INERTIAL_NUMBER)
-    loose_speed = wall_speed(_LOOSE_INERTIAL_NUMBER)
+    # The box's strain rate from the inertial number at the compaction pressure,
+    # I = rate * d * sqrt(rho / p); each wall moves at half the rate times the side it closes
+    # (the servo cap: that of the shorter side).
+    strain_rate = (_COMPACTION_INERTIAL_NUMBER / mean_diameter
+                   * math.sqrt(compaction_pressure / material.density))
+    speed_limit = 0.5 * strain_rate * min(box[2] - box[0], box[3] - box[1])
     # Stiffness of the sample seen by a wall ~ E (per unit length, order of magnitude); the servo
     # gain keeps gain * k * dt small and rings neither against the contact dashpots.
     gain = 0.01 / (material.youngs_modulus * sim.dt)
@@ -273,9 +265,11 @@ def compact_assembly(mesh: Mesh, box, material: Material, contact: ContactParame
         if interval > 0:
             change = impulse[:4] - last["impulse"][:4]
             forces = -np.einsum("ij,ij->i", change, sim.wall_normal[:4]) / interval
+        elif "forces" in last:  # measured again with no step between: the last means
+            forces = last["forces"]
         else:
             forces = np.array([sim.wall_normal_force(w) for w in range(4)])
-        last["step"], last["impulse"] = sim.step, impulse
+        last["step"], last["impulse"], last["forces"] = sim.step, impulse, forces
         wall_pressures = forces / lengths
         pressure = float(np.mean(wall_pressures))
         e = void_ratio((b[2] - b[0]) * (b[3] - b[1]), solid_area(sim.position, mesh.element_nodes))
@@ -313,10 +307,9 @@ def compact_assembly(mesh: Mesh, box, material: Material, contact: ContactParame
     # formed, and the servo-controlled walls compact it on.
     grain_nodes = [np.flatnonzero(node_body == body) for body in range(mesh.n_bodies)]
 
-    def carry_with_walls(b, speed):
+    def carry_with_walls(b):
         centre = 0.5 * np.array([b[0] + b[2], b[1] + b[3]])
-        # x and y strain rates of the box closing at ``speed`` on every side
-        rate = -2.0 * speed / np.array([b[2] - b[0], b[3] - b[1]])
+        rate = -strain_rate  # the box closes at the same rate along x and y
         touching = np.zeros(mesh.n_bodies, dtype=bool)
         contacts = sim.contacts()
         touching[contacts["body_a"]] = True
@@ -366,13 +359,11 @@ def compact_assembly(mesh: Mesh, box, material: Material, contact: ContactParame
                         f"{sim.step} steps")
         if loose:
             for w in range(4):
-                sim.set_wall_velocity(w, loose_speed * np.asarray(_NORMALS[w]))
-            carry_with_walls(b, loose_speed)
+                side = lengths[w + 2 if w < 2 else w - 2]  # the side the wall closes
+                sim.set_wall_velocity(w, 0.5 * strain_rate * side * np.asarray(_NORMALS[w]))
+            carry_with_walls(b)
         else:
-            # Faster while the packing carries little, quasi-static as it nears the pressure
-            # (the servo law itself slows the walls down as they approach it).
-            cap = loose_speed if pressure < _FAST_PRESSURE_FRACTION * compaction_pressure \
-                else speed_limit
+            cap = speed_limit
             if target_void_ratio is not None:
                 # slow down over the last stretch of void ratio so the walls stop on the target
                 cap *= min(1.0, max(0.1, (e - target_void_ratio) / _SLOW_DOWN_VOID_RATIO))
@@ -398,7 +389,7 @@ def compact_assembly(mesh: Mesh, box, material: Material, contact: ContactParame
     # 3. Unload to the seating pressure and come to rest there.
     if target_void_ratio is None:
         servo(seating_pressure, speed_limit)
-        settling = 0
+        settling, wall_error = 0, math.inf
         for _ in range(max_steps // chunk):
             sim.run(chunk)
             b, lengths, pressure, e, kinetic_ratio, wall_pressures = measure()

@@ -176,8 +176,16 @@ def neighbour_pairs(polygons, gap_fraction: float = NEIGHBOUR_GAP_FRACTION) -> n
     return np.array(pairs, dtype=np.int64).reshape(-1, 2)
 
 
+def _counter_clockwise(polygon):
+    """The outline counter-clockwise, without repeated corners."""
+    edges = np.roll(polygon, -1, axis=0) - polygon
+    polygon = polygon[np.hypot(edges[:, 0], edges[:, 1]) > 0.0]
+    return polygon if _area_centroid(polygon)[0] >= 0.0 else polygon[::-1]
+
+
 def _crossed_edge_direction(polygon, centroid, towards):
-    """Unit direction of the edge of ``polygon`` that the ray from its centroid crosses."""
+    """Unit direction of the edge of ``polygon`` (counter-clockwise, no repeated corners) that
+    the ray from its centroid towards ``towards`` crosses."""
     direction = towards - centroid
     rel = polygon - centroid
     # Angular position of every corner about the centroid, relative to the ray.
@@ -207,14 +215,14 @@ def facing_edge_angles(polygons, pairs) -> np.ndarray:
     Parameters
     ----------
     polygons : sequence of ndarray, shape (k_i, 2)
-        Convex counter-clockwise outlines, m.
+        Convex outlines, m (either orientation; repeated corners are dropped).
     pairs : array_like of int, shape (n_pairs, 2)
 
     Returns
     -------
     ndarray of float64, shape (n_pairs,)
     """
-    polygons = _polygons(polygons)
+    polygons = [_counter_clockwise(polygon) for polygon in _polygons(polygons)]
     pairs = np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
     if pairs.size and (pairs.min() < 0 or pairs.max() >= len(polygons)):
         raise ValueError(f"pairs must index 0..{len(polygons) - 1}")

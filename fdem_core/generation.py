@@ -410,10 +410,9 @@ def requested_sizes(assembly_config, fractions) -> np.ndarray:
     fractions = np.asarray(fractions, dtype=np.float64)
     if not np.all((fractions >= 0.0) & (fractions <= 1.0)):
         raise ValueError("fractions must lie in [0, 1]")
-    # np.interp needs increasing abscissae: a flat stretch of the curve (no mass between two
-    # sieves) keeps its first size.
-    keep = np.concatenate(([True], np.diff(passing) > 0.0))
-    return np.interp(fractions, passing[keep], sizes[keep])
+    # (np.interp on the non-decreasing passing fractions: a flat stretch, no mass between two
+    # sieves, is stepped over to the size where the curve rises again)
+    return np.interp(fractions, passing, sizes)
 
 
 def box_for_particle_count(assembly_config, n_particles: int) -> tuple[float, float]:
@@ -485,6 +484,9 @@ def target_diameters(assembly_config, rng):
                   "a gradation (the grain count then follows from the box) or a number of "
                   "equal grains")
         n_particles = _integer(assembly, "n_particles", "assembly", 1)
+        if n_particles > _MAX_PARTICLES:
+            _fail("assembly.n_particles", f"{n_particles} is not allowed; allowed: at most "
+                  f"{_MAX_PARTICLES}")
         diameter = math.sqrt(4.0 * solid_area / (math.pi * n_particles))
         if diameter > largest_allowed:
             fewest = math.ceil(4.0 * solid_area / (math.pi * largest_allowed**2))
@@ -962,27 +964,39 @@ def _largest_turned_fit(polygon, cell, angle):
 
     The copy is ``t + s R(angle) (polygon - c)`` with ``c`` the polygon's centroid; it lies in
     the cell iff every corner lies on the inner side of every cell edge, which is linear in the
-    translation ``t`` and the scale ``s``: the largest ``s`` is one small linear programme.
+    translation ``t`` and the scale ``s``: the largest ``s`` is one small linear programme,
+    solved in coordinates relative to the cell's centroid over its diameter (unit normals), so
+    that its tolerances do not depend on the grain size.
 
     Returns
     -------
     (scale, translation, relative) : (float, ndarray (2,), ndarray (k, 2))
         ``s``, ``t`` and the turned corners relative to the centroid, ``R (polygon - c)``; every
-        scale in ``[0, s]`` at that translation fits too (``t`` is inside the cell).
+        scale in ``[0, s]`` at that translation fits too (``t`` is inside the cell). Should the
+        programme fail (a degenerate cell), the polygon unturned at its own place and size
+        (``polygon`` lies inside ``cell``, as a cleaned cell does).
     """
     _, centroid = _area_centroid(polygon)
     c, s = math.cos(angle), math.sin(angle)
     relative = (polygon - centroid) @ np.array([[c, s], [-s, c]])
+    cell_area, cell_centre = _area_centroid(cell)
+    length = math.sqrt(4.0 * abs(cell_area) / math.pi)
+    unturned = (1.0, centroid, polygon - centroid)
+    if not length > 0.0:
+        return unturned
     edges = np.roll(cell, -1, axis=0) - cell
-    normals = np.column_stack((edges[:, 1], -edges[:, 0]))  # outward, counter-clockwise cell
-    bounds = np.sum(normals * cell, axis=1)
+    lengths = np.hypot(edges[:, 0], edges[:, 1])
+    keep = lengths > 1e-12 * length
+    normals = np.column_stack((edges[keep, 1], -edges[keep, 0])) / lengths[keep, None]
+    bounds = np.sum(normals * (cell[keep] - cell_centre), axis=1) / length
     k = len(relative)
-    lhs = np.column_stack((np.repeat(normals, k, axis=0), (normals @ relative.T).reshape(-1)))
+    lhs = np.column_stack((np.repeat(normals, k, axis=0),
+                           (normals @ (relative / length).T).reshape(-1)))
     result = linprog(np.array([0.0, 0.0, -1.0]), A_ub=lhs, b_ub=np.repeat(bounds, k),
                      bounds=[(None, None), (None, None), (0.0, None)], method="highs")
-    if not result.success:  # a degenerate cell: keep the polygon where it is, unscaled
-        return 0.0, centroid, relative
-    return float(result.x[2]), result.x[:2].copy(), relative
+    if not (result.success and result.x[2] > 0.0):
+        return unturned
+    return float(result.x[2]), cell_centre + length * result.x[:2], relative
 
 
 def _random_particles(centres, radii, targets, box, per_diameter, lloyd_iterations, rng):
@@ -1016,7 +1030,8 @@ def _random_particles(centres, radii, targets, box, per_diameter, lloyd_iteratio
         short = achieved < (1.0 - _FIT_TOLERANCE) * targets
         if not short.any():
             break
-        fit[short] *= achieved[short] / targets[short]
+        # (bounded: one refit should not hand a short grain most of its neighbours' room)
+        fit[short] *= np.maximum(achieved[short] / targets[short], 0.5)
     return polygons
 
 

@@ -409,3 +409,28 @@ def test_default_configuration_is_graded():
     assert assembly["gradation"] is not None and assembly["n_particles"] is None
     assert assembly["gradation"]["d_max"] / assembly["gradation"]["d_min"] >= 2.0
     assert assembly["orientation"] == "random" and assembly["target_void_ratio"] is None
+
+
+def test_largest_turned_fit_of_a_square_in_itself():
+    from fdem_core.generation import _largest_turned_fit
+
+    square = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]]) * 1e-3
+    for angle, expected in ((0.0, 1.0), (math.pi / 4, 1.0 / math.sqrt(2.0)),
+                            (math.pi / 2, 1.0), (math.radians(30.0),
+                                                 1.0 / (math.cos(math.radians(30.0))
+                                                        + math.sin(math.radians(30.0))))):
+        scale, translation, relative = _largest_turned_fit(square, square, angle)
+        assert scale == pytest.approx(expected, rel=1e-6), angle
+        np.testing.assert_allclose(translation, [0.5e-3, 0.5e-3], atol=1e-9)
+        assert np.linalg.norm(relative, axis=1) == pytest.approx(math.sqrt(0.5) * 1e-3)
+    # a degenerate cell: the polygon stays where it is, unturned and unscaled
+    scale, translation, relative = _largest_turned_fit(square, square[[0, 1, 1, 0]], 0.3)
+    assert scale == 1.0
+    np.testing.assert_allclose(translation + relative, square, atol=1e-15)
+
+
+def test_requested_sizes_step_over_a_flat_stretch_of_a_table():
+    table = {"curve": "table", "d_min": 0.005, "d_max": 0.0125,
+             "sizes": [0.005, 0.008, 0.0125], "passing": [0.0, 0.0, 1.0]}
+    (d10,) = requested_sizes({"gradation": table, "width": 0.1, "height": 0.1}, (0.1,))
+    assert d10 == pytest.approx(0.008 + 0.1 * 0.0045)

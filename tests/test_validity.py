@@ -330,15 +330,24 @@ def test_rate_study_end_to_end(tmp_path, capsys):
     assert [row[:3] for row in rows] == [["0.005", "unbreakable", "2"],
                                          ["0.0025", "unbreakable", "2"]]
     for row in rows:
-        values = [float(cell) for cell in row[3:]]
-        assert len(values) == 9 and all(math.isfinite(value) for value in values)
-        peak, residual = values[0], values[3]
-        assert 10 < peak < 60 and 0 < residual <= peak  # degrees, physically sane
+        assert len(row[3:]) == 9
+        # phi_peak and psi_max: finite; the residual only where the dilatancy over its window
+        # is steady (within analysis.residual_dilatancy_tolerance), else "–" (not reached,
+        # as in runs of 0.4 % axial strain)
+        values = [float(cell) for cell in row[3:6] + row[9:12]]
+        assert all(math.isfinite(value) for value in values)
+        peak = values[0]
+        assert 10 < peak < 60  # degrees, physically sane
         assert values[1] >= 0 and values[2] == pytest.approx(values[1] / math.sqrt(2), abs=0.01)
+        residual = row[6]
+        assert residual == "–" or 0 < float(residual) <= peak
     verdicts = _cells(text, "assembly | quantity")
     assert [row[1] for row in verdicts] == ["φ_peak", "φ_res", "ψ_max"]
     assert all(row[2] == "0.005 vs 0.0025" for row in verdicts)
-    assert all(row[-1] in ("converged", "not converged") for row in verdicts)
+    for row in verdicts:
+        allowed = ("converged", "not converged") + (
+            ("too few replicates",) if row[1] == "φ_res" else ())
+        assert row[-1] in allowed, row
     figure = out.parent / "validity" / "rate.png"
     assert figure.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert "](validity/rate.png)" in text
