@@ -6,8 +6,9 @@
 # Specimen: the package default gradation (Fuller curve, 5-12.5 mm, d_max / d_min = 2.5) in
 # the default 0.1 m box: about 87 grains turned at random, compacted at the default compaction
 # friction (0.1) to rest under 200 kPa, so the specimen is dense and load-bearing, then unloaded
-# to the seating pressure. Measured on this machine (2 cores, seed 1): loose void ratio 1.51,
-# compacted void ratio 0.25, coordination number 2.9, 10 % rattlers, 2406 quads.
+# to the seating pressure. Measured (seed 1, the project's shared 2-core machine, 2026-12-25):
+# 2406 quads, loose void ratio 1.51, compacted void ratio 0.26 in 3.3 M steps (14 min beside
+# other work), coordination number 3.0, 5 % rattlers.
 # The specimen size and the inertial number are still to be chosen from the validity studies
 # (python -m analysis validity; reports/validity.md): until those have run, the friction
 # angles of this default are those of a small specimen of unknown size bias.
