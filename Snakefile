@@ -1,4 +1,4 @@
-# Breakable vs unbreakable biaxial tests over a grid of confining pressures (DESIGN §1, §5).
+# Breakable vs unbreakable biaxial tests over a grid of confining pressures.
 #
 #   generate (assemble) -> compact -> pair (breakable, unbreakable)
 #     -> biaxial for every (assembly, sigma_3, replicate) -> combine -> results/biaxial.nc

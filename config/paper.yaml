@@ -1,4 +1,4 @@
-# Paper-scale configuration (DESIGN §9): for a workstation or, better, a SLURM cluster
+# Paper-scale configuration: for a workstation or, better, a SLURM cluster
 # (config/profiles/slurm). Every key not given takes the package default (config.schema.yaml).
 #
 #   .venv/bin/snakemake --workflow-profile config/profiles/slurm --configfile config/paper.yaml
@@ -6,7 +6,7 @@
 # Size: a 0.3 m x 0.3 m box of grains from 8 to 30 mm (Fuller curve), turned at random: 220
 # grains (seed 1) at 10 elements per diameter, 18,417 quads. (The size a converged answer needs
 # is for the sample-size study of reports/validity.md to say; this box is not yet chosen by it.)
-# Expected run time, from the cost estimate of DESIGN §9 (steps ~ 5.4 eps (d/h) sqrt(E/sigma_3)
+# Expected run time, from the explicit cost estimate (steps ~ 5.4 eps (d/h) sqrt(E/sigma_3)
 # / (I s) for the breakable runs) at the core's measured 3e6 bulk element-steps/s on 2 threads:
 # about 1e7 steps and 30 hours per breakable test at sigma_3 = 1 MPa (60 h at 0.25 MPa, 15 h at
 # 4 MPa; the unbreakable twins take about a third of that). 5 pressures x 3 replicates x 2

@@ -1,8 +1,8 @@
 # JSON Schema (draft 2020-12), written in YAML, for the configuration of every fdem_core command.
 #
-# One vocabulary for the workflow and every command (DESIGN.md §8). SI units, no unit suffixes.
+# One vocabulary for the workflow and every command. SI units, no unit suffixes.
 # Every key carries a `description` (meaning, unit, allowed range), a `type`, its limits and a
-# `default`. The numeric defaults are the project's own (DESIGN.md §9): the seed paper's parameter
+# `default`. The numeric defaults are the project's own: the seed paper's parameter
 # tables did not survive, so each value was chosen empirically, as the paper itself did.
 # `additionalProperties: false` at every level, so a misspelt key is refused instead of ignored.
 # Cross-field rules that JSON Schema cannot express (e.g. T < c / tan(phi)) are checked in
@@ -27,7 +27,7 @@ properties:
       density:
         description: >-
           Mass density of the grain material rho. Unit: kg/m^3. Range: > 0. Project default 2650
-          (granite/limestone), chosen empirically; see DESIGN §9.
+          (granite/limestone), chosen empirically.
         type: number
         exclusiveMinimum: 0
         default: 2650.0
@@ -35,14 +35,14 @@ properties:
         description: >-
           Young's modulus E of the grain material. Unit: Pa. Range: > 0. Project default 1e10
           (10 GPa, softer than real rock at 30-70 GPa, a documented FDEM compromise for run time:
-          the stable time step scales with 1/sqrt(E)), chosen empirically; see DESIGN §9.
+          the stable time step scales with 1/sqrt(E)), chosen empirically.
         type: number
         exclusiveMinimum: 0
         default: 1.0e+10
       poisson_ratio:
         description: >-
           Poisson's ratio nu of the grain material (plane strain). Unit: 1. Range: -1 < nu < 0.5.
-          Project default 0.2 (rock), chosen empirically; see DESIGN §9.
+          Project default 0.2 (rock), chosen empirically.
         type: number
         exclusiveMinimum: -1
         exclusiveMaximum: 0.5
@@ -63,7 +63,7 @@ properties:
           Tensile strength T of an intact CIE (normal traction at initiation in pure opening).
           Unit: Pa. Range: > 0 and below cohesion / tan(friction_angle) (the tension cut-off must
           lie inside the Mohr-Coulomb envelope). Project default 5e6 (crushing strength of cm-size
-          rock grains is a few MPa to tens of MPa), chosen empirically; see DESIGN §9.
+          rock grains is a few MPa to tens of MPa), chosen empirically.
         type: number
         exclusiveMinimum: 0
         default: 5.0e+6
@@ -71,15 +71,14 @@ properties:
         description: >-
           Cohesion c of the Mohr-Coulomb initiation criterion |ts| >= c - tn tan(phi_c) (tension
           positive). Unit: Pa. Range: > 0. Project default 1.5e7 (about 3 x tensile strength),
-          chosen empirically; see DESIGN §9.
+          chosen empirically.
         type: number
         exclusiveMinimum: 0
         default: 1.5e+7
       friction_angle:
         description: >-
           Internal friction angle phi_c of the Mohr-Coulomb initiation criterion. Unit: degree.
-          Range: 0 <= phi_c < 90. Project default 30 (intact rock), chosen empirically; see
-          DESIGN §9.
+          Range: 0 <= phi_c < 90. Project default 30 (intact rock), chosen empirically.
         type: number
         minimum: 0
         exclusiveMaximum: 90
@@ -88,7 +87,7 @@ properties:
         description: >-
           Mode I (opening) fracture energy GI: energy dissipated per unit crack area when a CIE
           fails in pure opening. Unit: J/m^2. Range: > 0. Project default 20, chosen
-          empirically; see DESIGN §9.
+          empirically.
         type: number
         exclusiveMinimum: 0
         default: 20.0
@@ -96,7 +95,7 @@ properties:
         description: >-
           Mode II (sliding) fracture energy GII: energy dissipated per unit crack area when a CIE
           fails in pure shear. Unit: J/m^2. Range: > 0. Project default 100 (GII several times
-          GI), chosen empirically; see DESIGN §9.
+          GI), chosen empirically.
         type: number
         exclusiveMinimum: 0
         default: 100.0
@@ -106,7 +105,7 @@ properties:
           with h the local element size. Larger beta means less artificial compliance but a
           smaller stable time step (dt ~ h / (c_d sqrt(1 + 1.27 beta))). Unit: 1. Range: > 0.
           Project default 20 (artificial compliance about 5 % of an element), chosen
-          empirically; see DESIGN §9.
+          empirically.
         type: number
         exclusiveMinimum: 0
         default: 20.0
@@ -128,7 +127,7 @@ properties:
             description: >-
               Exponent eta of the mixed-mode law (Benzeggagh-Kenane eta, or the power-law
               exponent). Unit: 1. Range: > 0. Project default 2.0 (within the 1-2.5 range
-              usually fitted for Benzeggagh-Kenane), chosen empirically; see DESIGN §9.
+              usually fitted for Benzeggagh-Kenane), chosen empirically.
             type: number
             exclusiveMinimum: 0
             default: 2.0
@@ -138,7 +137,7 @@ properties:
           kn0 in compression and Coulomb friction, until their relative sliding or opening
           exceeds this fraction of the CIE length; beyond that they become ordinary contact
           surfaces. Unit: 1 (fraction of the CIE length). Range: 0 < value <= 1. Project
-          default 0.5, chosen empirically; see DESIGN §3.
+          default 0.5, chosen empirically.
         type: number
         exclusiveMinimum: 0
         maximum: 1
@@ -159,15 +158,14 @@ properties:
           Normal penalty factor alpha_n: normal contact stiffness per unit contact length
           kn = alpha_n E / h (Pa/m), h the local element size. Unit: 1. Range: > 0. Project
           default 2 (penetration stays far below an element size at the default stresses; a
-          stiffer penalty only costs time step), chosen empirically; see DESIGN §9.
+          stiffer penalty only costs time step), chosen empirically.
         type: number
         exclusiveMinimum: 0
         default: 2.0
       tangential_penalty_factor:
         description: >-
           Tangential penalty factor alpha_t: tangential spring stiffness per unit contact length
-          kt = alpha_t E / h (Pa/m). Unit: 1. Range: > 0. Project default 1, chosen empirically;
-          see DESIGN §9.
+          kt = alpha_t E / h (Pa/m). Unit: 1. Range: > 0. Project default 1, chosen empirically.
         type: number
         exclusiveMinimum: 0
         default: 1.0
@@ -175,7 +173,7 @@ properties:
         description: >-
           Coulomb friction coefficient mu between particles and fragments (also the friction of
           the matched faces of failed CIEs). Unit: 1. Range: >= 0. Project default 0.5 (rock on
-          rock), chosen empirically; see DESIGN §9.
+          rock), chosen empirically.
         type: number
         minimum: 0
         default: 0.5
@@ -183,7 +181,7 @@ properties:
         description: >-
           Coulomb friction coefficient between particles and the rigid walls or platens during
           the tests. Unit: 1. Range: >= 0. Project default 0.0 (lubricated platens), chosen
-          empirically; see DESIGN §9.
+          empirically.
         type: number
         minimum: 0
         default: 0.0
@@ -191,7 +189,7 @@ properties:
         description: >-
           Viscous dashpot on the contact normal, as a fraction of the critical damping of the
           contact spring. Acts on the normal approach rate only. Unit: 1. Range: 0 <= value <= 1.
-          Project default 0.2, chosen empirically; see DESIGN §3.
+          Project default 0.2, chosen empirically.
         type: number
         minimum: 0
         maximum: 1
@@ -212,14 +210,14 @@ properties:
       width:
         description: >-
           Width of the rectangular generation box (before compaction). Unit: m. Range: > 0.
-          Project default 0.1, chosen empirically; see DESIGN §9.
+          Project default 0.1, chosen empirically.
         type: number
         exclusiveMinimum: 0
         default: 0.1
       height:
         description: >-
           Height of the rectangular generation box (before compaction). Unit: m. Range: > 0.
-          Project default 0.1, chosen empirically; see DESIGN §9.
+          Project default 0.1, chosen empirically.
         type: number
         exclusiveMinimum: 0
         default: 0.1
@@ -330,7 +328,7 @@ properties:
           Mesh density of the assembly particles: particle equivalent diameter over the target
           quad edge length. Unit: 1. Range: integer >= 2. Project default 6 (coarse, for speed;
           realistic breakage patterns want >= 8, the paper-scale configuration 10-12), chosen
-          empirically; see DESIGN §9.
+          empirically.
         type: integer
         minimum: 2
         default: 6
@@ -368,16 +366,14 @@ properties:
       compaction_pressure:
         description: >-
           Largest wall pressure applied by the servo-controlled walls during compaction. Unit: Pa.
-          Range: > 0 and > seating_pressure. Project default 2e5, chosen empirically; see
-          DESIGN §9.
+          Range: > 0 and > seating_pressure. Project default 2e5, chosen empirically.
         type: number
         exclusiveMinimum: 0
         default: 2.0e+5
       compaction_friction:
         description: >-
           Particle-particle friction coefficient used during compaction only (low, to reach a
-          dense packing). Unit: 1. Range: >= 0. Project default 0.1, chosen empirically; see
-          DESIGN §9.
+          dense packing). Unit: 1. Range: >= 0. Project default 0.1, chosen empirically.
         type: number
         minimum: 0
         default: 0.1
@@ -386,7 +382,7 @@ properties:
           Pressure to which the compacted assembly is unloaded before its geometry becomes the
           stress-free reference configuration (so no large contact overlaps are carried into
           it). Unit: Pa. Range: > 0 and <= 0.01 x the lowest biaxial confining pressure.
-          Project default 5e3, chosen empirically; see DESIGN §4 and §9.
+          Project default 5e3, chosen empirically.
         type: number
         exclusiveMinimum: 0
         default: 5.0e+3
@@ -407,7 +403,7 @@ properties:
           Grid of confining pressures sigma_3, one biaxial test per value and assembly kind.
           Unit: Pa. Range: at least one value, each > 0, no duplicates. Project default
           [5e5, 1e6, 2e6] (default run: from little to heavy breakage; 0.25-4 MPa for the paper
-          configuration), chosen empirically; see DESIGN §9.
+          configuration), chosen empirically.
         type: array
         minItems: 1
         uniqueItems: true
@@ -420,7 +416,7 @@ properties:
           Axial strain (H0 - H) / H0 at which shearing stops. Unit: 1. Range: 0 < value <= 0.5
           (beyond half the height the sample is a thin layer between the platens, no longer a
           biaxial test). Project default 0.15 (past peak, into the residual state), chosen
-          empirically; see DESIGN §9.
+          empirically.
         type: number
         exclusiveMinimum: 0
         maximum: 0.5
@@ -430,7 +426,7 @@ properties:
           Inertial number I = (axial strain rate) d50 sqrt(rho / sigma_3), which sets the platen
           speed; quasi-static for I << 1. Unit: 1. Range: 0 < I <= 0.1. Project default 5e-3
           (default run, a speed compromise; 1e-3 for the paper configuration), chosen
-          empirically; see DESIGN §9.
+          empirically.
         type: number
         exclusiveMinimum: 0
         maximum: 0.1
@@ -522,7 +518,7 @@ properties:
       diameter:
         description: >-
           Particle (equivalent) diameter d. Unit: m. Range: > 0. Project default 0.015 (middle of
-          the 10-20 mm default size range), chosen empirically; see DESIGN §9.
+          the 10-20 mm default size range), chosen empirically.
         type: number
         exclusiveMinimum: 0
         default: 0.015
@@ -537,7 +533,7 @@ properties:
         description: >-
           Mesh density of the particle: diameter over the target quad edge length. Unit: 1.
           Range: integer >= 2. Project default 8 (the least that gives realistic breakage
-          patterns), chosen empirically; see DESIGN §9.
+          patterns), chosen empirically.
         type: integer
         minimum: 2
         default: 8
@@ -553,7 +549,7 @@ properties:
         description: >-
           Inertial number I = (strain rate) d sqrt(rho / T), strain rate = platen speed / d,
           with the tensile strength T as stress scale; it sets the platen speed. Unit: 1. Range: 0 < I <= 0.1. Project
-          default 5e-3, chosen empirically; see DESIGN §3.
+          default 5e-3, chosen empirically.
         type: number
         exclusiveMinimum: 0
         maximum: 0.1
@@ -679,7 +675,7 @@ properties:
         description: >-
           Window of axial strain over which the dilatancy angle is evaluated as a slope,
           sin(psi) = -d(eps_v) / (2 d(eps_a) - d(eps_v)). Unit: 1 (axial strain). Range:
-          0 < value <= biaxial.final_axial_strain. Project default 0.01 (DESIGN §2).
+          0 < value <= biaxial.final_axial_strain. Project default 0.01.
         type: number
         exclusiveMinimum: 0
         exclusiveMaximum: 1
